@@ -1,0 +1,154 @@
+"""Typed artifacts that flow between the nodes of the DAG.
+
+Conventions (one set, everywhere): metres, radians, seconds; images uint8 RGB H x W x 3; depth float32
+metres with 0 where invalid; poses are 4 x 4 float64 matrices named ``T_a_b`` (frame b in frame a);
+cameras follow OpenCV (x right, y down, z forward).
+
+``truth`` fields carry the simulator's hidden record. Only plugins named ``sim`` and the quality metrics
+may read them; a real plugin must work with ``truth=None``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class Camera:
+    K: np.ndarray  # 3 x 3 intrinsics
+    width: int
+    height: int
+    T_world_cam: np.ndarray | None = None  # known only for calibrated rigs (and the sim)
+
+
+@dataclass
+class RGBD:
+    rgb: np.ndarray  # H x W x 3 uint8
+    depth: np.ndarray  # H x W float32 metres, 0 = invalid
+
+
+@dataclass
+class StereoPair:
+    left: np.ndarray  # H x W x 3 uint8, same camera as the RGBD captures
+    right: np.ndarray
+    baseline: float  # metres, right camera displaced along +x of the left
+
+
+@dataclass
+class Capture:
+    """The user's input: ~15 RGBD images of initial scenes and one stereo pair."""
+
+    task: str
+    camera: Camera
+    scenes: list[RGBD]
+    stereo: StereoPair
+    stereo_scene: int = 0  # which of ``scenes`` the stereo pair shows
+    truth: dict[str, Any] | None = None
+
+
+@dataclass
+class Prompts:
+    base: str
+    extended: str
+    grasp: str  # "<basic_color> <object_type>"
+    target: str
+
+    @property
+    def objects(self) -> list[str]:
+        return [self.grasp, self.target]
+
+
+@dataclass
+class Video:
+    frames: np.ndarray  # T x H x W x 3 uint8
+    fps: float
+    scene: int  # index of the initial scene it starts from
+    truth: dict[str, Any] | None = None
+
+
+@dataclass
+class DepthVideo:
+    depth: np.ndarray  # T x H x W float32
+    kind: str  # "metric" (metres) or "relative_disparity" (affine-invariant, larger = nearer)
+    truth: dict[str, Any] | None = None
+
+
+@dataclass
+class Masks:
+    """Instance masks of every prompt for every frame: 0 = background, i + 1 = ``labels[i]``."""
+
+    labels: list[str]
+    index: np.ndarray  # T x H x W uint8
+    scores: np.ndarray | None = None  # T x len(labels) detection confidences
+
+    def of(self, label: str) -> np.ndarray:
+        return self.index == (self.labels.index(label) + 1)
+
+
+@dataclass
+class Mesh:
+    name: str
+    vertices: np.ndarray  # V x 3 float64, object frame, metres
+    faces: np.ndarray  # F x 3 int64
+
+    def to_trimesh(self):
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+
+@dataclass
+class PoseTrack:
+    """Poses of each object in the camera frame, per frame (``T_cam_obj``)."""
+
+    fps: float
+    poses: dict[str, np.ndarray]  # name -> T x 4 x 4
+    valid: dict[str, np.ndarray]  # name -> T bool
+
+
+@dataclass
+class Demo:
+    """One demonstration: the grasped object's pose relative to the target's first-frame pose."""
+
+    scene: int
+    fps: float
+    T_target_grasp: np.ndarray  # T x 4 x 4, dense
+    keyframes: np.ndarray | None = None  # indices into T_target_grasp
+    progress: np.ndarray | None = None  # per keyframe, in [0, 1]
+    truth: dict[str, Any] | None = None
+
+
+@dataclass
+class FilterVerdict:
+    keep: list[bool]
+    reasons: list[str]  # "" for kept demos
+
+
+@dataclass
+class Grasp:
+    """A grasp as the end-effector pose in the object frame (``T_obj_ee``), with a quality score."""
+
+    T_obj_ee: np.ndarray
+    width: float
+    score: float
+
+
+@dataclass
+class Episode:
+    success: bool
+    cause: str  # "" on success, else grasp_failed | slip | ik_unreachable | timeout | predicate_missed
+    steps: int
+    final_error: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class EvalResult:
+    robot: str
+    episodes: list[Episode]
+    video: np.ndarray | None = None  # one rollout, T x H x W x 3
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean([e.success for e in self.episodes])) if self.episodes else 0.0
