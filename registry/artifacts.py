@@ -106,6 +106,7 @@ class PoseTrack:
     fps: float
     poses: dict[str, np.ndarray]  # name -> T x 4 x 4
     valid: dict[str, np.ndarray]  # name -> T bool
+    truth: dict[str, Any] | None = None  # the video's hidden record, passed along by the pipeline
 
 
 @dataclass

@@ -43,8 +43,11 @@ class CapturePlugin(Plugin):
 
 class PrompterPlugin(Plugin):
     @abstractmethod
-    def expand(self, base_prompt: str, image: np.ndarray) -> Prompts:
-        """Extended video prompt (the seed's Figure 3.2) and the two entity names (Figure 3.3)."""
+    def expand(self, base_prompt: str, images: list[np.ndarray]) -> Prompts:
+        """Extended video prompt (the seed's Figure 3.2) and the two entity names (Figure 3.3).
+
+        ``images[0]`` is the reference image; the others are the remaining initial scenes, in which
+        only the grasped object was moved."""
 
 
 class VideoPlugin(Plugin):
@@ -67,8 +70,9 @@ class DepthPlugin(Plugin):
 
 class SegmenterPlugin(Plugin):
     @abstractmethod
-    def segment(self, frames: np.ndarray, prompts: list[str]) -> Masks:
-        """Masks of all prompts at once (T x H x W x 3 frames), with suppression across prompts."""
+    def segment(self, video: Video, prompts: list[str]) -> Masks:
+        """Masks of all prompts at once in every frame, with suppression across prompts.
+        (A single image comes as a one-frame video.)"""
 
 
 class MeshPlugin(Plugin):

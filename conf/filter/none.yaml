@@ -1,0 +1,2 @@
+# Keep every demonstration
+name: none

@@ -1,0 +1,2 @@
+# Oracle: reject the videos the simulator labelled as failed
+name: sim

@@ -1,0 +1,2 @@
+# Cross-fade of neighbouring frames (stand-in for RIFE)
+name: linear

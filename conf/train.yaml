@@ -1,0 +1,46 @@
+# python -m flows.train task=place robot=panda
+# One plugin per node kind; every option of a plugin lives in its group's YAML.
+defaults:
+  - task: place
+  - robot: panda
+  - capture: sim
+  - prompter: template
+  - video: sim
+  - interpolator: linear
+  - depth: sim
+  - segmenter: color
+  - mesh: sim
+  - tracker: sim
+  - filter: trajectory
+  - policy: spot
+  - grasp: antipodal
+  - _self_
+
+state_dir: ${oc.env:MARIONETTE_HOME,.marionette}   # cache and artifacts; a fresh directory is a cold start
+workers: 2                     # nodes run at once (threads of Prefect's task runner)
+interpolation_factor: 2        # 16 -> 32 fps
+calibrate:
+  max_depth: 5.0               # metres; farther calibrated depth is treated as invalid
+keyframes:                     # SPOT's: a new keyframe when the object moved or turned this much
+  trans: 0.05
+  rot_deg: 20.0
+  still: 0.001                 # metres per frame below which the object counts as stopped
+eval:
+  episodes: 20                 # held-out initial scenes, never among the demo scenes
+  seed: 0
+  record_video: true           # one rollout video (the first episode) goes to MLflow
+  max_steps: 40                # policy steps before an episode times out
+  progress_done: 0.95          # the move phase ends once the predicted progress exceeds this
+  settle_seconds: 1.0
+mlflow:
+  tracking_uri: sqlite:///mlflow.db
+  experiment: marionette
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${task.name}-${robot.label}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,66 @@
+"""Checks of the command line made before Hydra composes anything, so that a typo fails at once with
+one line (what was wrong, the choices, the closest match) and exit code 2, never a traceback."""
+from __future__ import annotations
+
+import difflib
+import sys
+from pathlib import Path
+
+import registry
+from registry.contracts import KINDS
+
+CONF = Path(__file__).resolve().parent.parent / "conf"
+GROUPS_WITHOUT_PLUGIN = ("task", "robot")
+
+
+class UsageError(ValueError):
+    pass
+
+
+def group_choices(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+def _closest(name: str, choices: list[str]) -> str:
+    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.0)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def check_overrides(args: list[str]) -> None:
+    """Raise UsageError for a malformed override, an unknown task or robot, or an unknown plugin."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
+
+    overrides = [a for a in args if not a.startswith("-")]
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except OverrideParseException as e:
+        first = str(e).strip().splitlines()[0]
+        raise UsageError(f"malformed override: {first}") from None
+    external_conf = any(o.key_or_group.startswith("hydra.searchpath") for o in parsed)
+    for o in parsed:
+        group = o.key_or_group
+        if "." in group or group.startswith("hydra") or o.is_delete():
+            continue
+        values = [str(v) for v in o.sweep_iterator()] if o.is_sweep_override() else [str(o.value())]
+        for name in values:
+            if group in GROUPS_WITHOUT_PLUGIN:
+                choices = group_choices(group)
+                if name not in choices and not external_conf:
+                    raise UsageError(f"unknown {group} '{name}'; available: {', '.join(choices)}{_closest(name, choices)}")
+            elif group in KINDS:
+                try:
+                    registry.check(group, name)
+                except registry.UnknownPlugin as e:
+                    raise UsageError(str(e)) from None
+                if name not in group_choices(group) and not external_conf:
+                    raise UsageError(f"{group} plugin '{name}' is installed but has no config "
+                                     f"conf/{group}/{name}.yaml; add one, or pass hydra.searchpath=[pkg://<its package>.conf]")
+
+
+def main_guard(argv: list[str] | None = None) -> None:
+    try:
+        check_overrides(sys.argv[1:] if argv is None else argv)
+    except UsageError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -1,0 +1,48 @@
+"""MLflow logging: one run per ``flows.train`` job; the jobs of one Hydra multirun share a parent run."""
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import mlflow
+from mlflow.tracking import MlflowClient
+
+SWEEP_TAG = "marionette.sweep"
+
+
+def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(flatten(v, f"{prefix}{k}."))
+    elif isinstance(d, (list, tuple)):
+        out[prefix[:-1]] = json.dumps(d)
+    else:
+        out[prefix[:-1]] = d
+    return out
+
+
+def setup(tracking_uri: str, experiment: str) -> str:
+    """Point MLflow at the store and create it now, in this (parent) process, before any workers."""
+    mlflow.set_tracking_uri(tracking_uri)
+    exp = mlflow.set_experiment(experiment)
+    return exp.experiment_id
+
+
+def parent_run(experiment_id: str, sweep_dir: str, name: str) -> str:
+    """The parent run of a multirun sweep (found by its sweep directory, created by the first job)."""
+    client = MlflowClient()
+    found = client.search_runs([experiment_id], filter_string=f"tags.`{SWEEP_TAG}` = '{sweep_dir}'",
+                               max_results=1)
+    if found:
+        return found[0].info.run_id
+    run = client.create_run(experiment_id, run_name=name, tags={SWEEP_TAG: sweep_dir})
+    client.set_terminated(run.info.run_id)
+    return run.info.run_id
+
+
+def log_params(params: dict[str, Any]) -> None:
+    items = {k: (str(v)[:500] if v is not None else "null") for k, v in params.items()}
+    keys = sorted(items)
+    for i in range(0, len(keys), 90):  # MLflow caps a batch at 100 params
+        mlflow.log_params({k: items[k] for k in keys[i:i + 90]})

@@ -1,0 +1,12 @@
+"""filter=none: keep every demonstration (the ablation without rejection)."""
+from __future__ import annotations
+
+from registry.artifacts import Demo, FilterVerdict, PoseTrack
+from registry.contracts import FilterPlugin
+
+
+class KeepAll(FilterPlugin):
+    version = "1"
+
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
+        return FilterVerdict(keep=[True] * len(demos), reasons=[""] * len(demos))

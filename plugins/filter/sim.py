@@ -1,0 +1,18 @@
+"""filter=sim: the oracle: rejects exactly the demonstrations whose hidden record says the video failed."""
+from __future__ import annotations
+
+from registry.artifacts import Demo, FilterVerdict, PoseTrack
+from registry.contracts import FilterPlugin
+
+
+class SimFilter(FilterPlugin):
+    version = "1"
+
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
+        reasons = []
+        for d in demos:
+            if d.truth is None:
+                raise ValueError("filter=sim needs the simulator's hidden record (video=sim); use filter=trajectory")
+            failure = d.truth.get("failure", "")
+            reasons.append(f"video failure: {failure}" if failure else "")
+        return FilterVerdict(keep=[not r for r in reasons], reasons=reasons)
