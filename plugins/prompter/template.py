@@ -85,21 +85,17 @@ def extend(grasp: str, target: str, verb: str, prep: str, strings: int = 4) -> s
         f"A {grasp} and a {target} sit on a tabletop. "
         "No hands, no human figures, no body parts appear at any time. "
         "The video opens with the scene perfectly static. "
-        f"{strings} thin semi-transparent strings first descend visibly from the top of the frame and make "
-        f"contact with the {grasp} at its rim and handle. No strings touch any other object. "
-        f"The {grasp} remains completely motionless during this attachment phase, with no shift, lift or "
-        f"rotation, and the {target} and the background remain completely motionless throughout the entire video. "
-        f"Only after the strings have visibly attached does the {grasp} rise along a smooth curved path off "
-        "the surface, reaching a peak clearance of at least 1.5 times its own height and at minimum 25 "
-        "centimeters near the midpoint, clearly airborne with visible empty space beneath it. "
-        f"It moves unidirectionally toward the {target} along this arc, with no plateau and no sharp "
-        "transitions, and never grazes, drags or scrapes any surface. "
-        f"After traversing the arc, the {grasp} {final}. "
-        "The motion is continuous and visible frame by frame, with no teleportation."
+        f"{strings} thin semi-transparent strings descend visibly from the top of the frame and attach to "
+        f"its rim and handle; no strings touch any other object. "
+        f"The {grasp} stays motionless while they attach, and the {target} remains motionless throughout. "
+        "Only then does it rise along a smooth arched path, reaching a peak clearance of at least 1.5 times "
+        "its own height and at minimum 25 centimeters near the midpoint, clearly airborne. "
+        f"It moves unidirectionally toward the {target}, never grazing any surface. "
+        f"After the arc, it {final}, in continuous frame-by-frame motion."
     )
     p2 = (
-        f"The {grasp} rests {prep} the {target}, keeping its exact shape and color, under a static camera "
-        "with unchanged backdrop and lighting. The video ends immediately upon task completion."
+        f"The {grasp} rests {prep} the {target}, with its exact shape and color, under a static camera "
+        "and unchanged lighting. The video ends immediately upon task completion."
     )
     return p1 + "\n\n" + p2
 
