@@ -1,0 +1,190 @@
+"""Closed-loop evaluation in the MuJoCo world: the seed's three stages on any robot (Section 3.5).
+
+    approach and grasp : grasp proposals on the object's mesh, filtered by the sphere check at the
+                         planned 95%-progress pose and the 4 before it; pre-grasp, straight approach, close
+    object manipulation: observe the object's pose relative to the target's first pose, predict 4 poses,
+                         execute the first (its SE(3) change mapped onto the end effector, IK), re-observe;
+                         until the predicted progress exceeds ``progress_done``
+    retract and reset  : release (or return the object), back off along the approach, go home, settle;
+                         then the task's physical success predicate on the simulator state
+
+Only the grasp offsets and the IK are robot-specific (the ``RobotHandle``); everything here is shared.
+The observer reads the object poses from the simulator (a pose tracker that never loses the object).
+"""
+from __future__ import annotations
+
+import logging
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from plugins.robot import motion
+from plugins.sim.world import SimWorld, sample_scenes, success
+from registry import se3
+from registry.artifacts import Episode, EvalResult, Mesh, Prompts
+from registry.contracts import GraspPlugin, PolicyRunner, RobotPlugin
+
+log = logging.getLogger("marionette.eval")
+
+PREGRASP = 0.10  # metres back along the approach before the straight approach
+SPEED = 0.12  # m/s of the end effector while following the policy
+VIDEO_EVERY = 20  # physics steps per recorded frame (25 fps at 2 ms)
+
+
+class Recorder:
+    """Steps the world and keeps every VIDEO_EVERY-th frame, with the predicted progress drawn on it."""
+
+    def __init__(self, world: SimWorld, record: bool, scale: float = 0.5):
+        self.world, self.record, self.scale = world, record, scale
+        self.frames: list[np.ndarray] = []
+        self.progress = 0.0
+        self.phase = ""
+        self._n = 0
+
+    def step(self) -> None:
+        self.world.step()
+        self._n += 1
+        if self.record and self._n % VIDEO_EVERY == 0:
+            self.frames.append(self._frame())
+
+    def _frame(self) -> np.ndarray:
+        img = self.world.render_rgb()
+        img = cv2.resize(img, None, fx=self.scale, fy=self.scale, interpolation=cv2.INTER_AREA)
+        w = img.shape[1]
+        cv2.rectangle(img, (8, 8), (8 + int((w // 3) * self.progress), 20), (60, 200, 60), -1)
+        cv2.rectangle(img, (8, 8), (8 + w // 3, 20), (220, 220, 220), 1)
+        cv2.putText(img, f"{self.phase} {self.progress:.0%}", (12, 36), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                    (230, 230, 230), 1, cv2.LINE_AA)
+        return img
+
+
+def plan_open_loop(policy: PolicyRunner, rel0: np.ndarray, done: float, max_steps: int) -> list[np.ndarray]:
+    """The poses the policy would visit from ``rel0`` if every step were executed exactly."""
+    poses, rel = [rel0], rel0
+    for _ in range(max_steps):
+        pred, progress = policy.predict(rel)
+        if progress > done:
+            break
+        rel = pred[0]
+        poses.append(rel)
+    return poses
+
+
+def choose_grasp(handle, grasps, T_world_obj, final_world, max_tries: int = 12):
+    """The best grasp whose pre-grasp, grasp and final end-effector poses the arm can reach."""
+    for g in grasps[:max_tries]:
+        T_ee = T_world_obj @ g.T_obj_ee
+        q_grasp = handle.ik(T_ee, handle.home_q)
+        if q_grasp is None:
+            continue
+        q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
+        if q_pre is None:
+            continue
+        if handle.ik(final_world[-1] @ g.T_obj_ee, q_grasp) is None:
+            continue
+        return g, q_pre, q_grasp
+    return None
+
+
+def holding(handle, world: SimWorld, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
+    """The object is still where the grasp put it in the hand (no slip, not dropped)."""
+    T = se3.inv(handle.ee_pose()) @ world.pose("grasp")
+    dt, dr = se3.distance(T, T_ee_obj)
+    return dt < tol and np.degrees(dr) < 20.0
+
+
+def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugin, meshes: dict[str, Mesh],
+                prompts: Prompts, T_world_start: np.ndarray, task: dict, rec: Recorder,
+                max_steps: int, progress_done: float, settle_seconds: float) -> Episode:
+    import mujoco
+
+    mujoco.mj_resetData(world.model, world.data)
+    handle.reset()
+    world.set_pose("grasp", T_world_start)
+    world.settle(0.3)
+
+    # -- approach and grasp --------------------------------------------------------------------------
+    T_world_target = world.pose("target")  # observed once: the target stays still
+    rel0 = se3.inv(T_world_target) @ world.pose("grasp")
+    plan = plan_open_loop(policy, rel0, progress_done, max_steps)
+    final_world = np.stack([T_world_target @ T for T in plan[-5:]])
+    grasps = grasp.propose(meshes[prompts.grasp], world.pose("grasp"), meshes[prompts.target], T_world_target,
+                           final_world, handle.gripper)
+    if not grasps:
+        return Episode(False, "grasp_failed", 0, {"grasps": 0.0})
+    chosen = choose_grasp(handle, grasps, world.pose("grasp"), final_world)
+    if chosen is None:
+        return Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))})
+    g, q_pre, q_grasp = chosen
+    rec.phase = "approach"
+    motion.move_to(rec.step, handle, q_pre, duration=1.5, settle_timeout=0.5)
+    T_grasp = world.pose("grasp") @ g.T_obj_ee
+    if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
+                                 settle_timeout=0.5):
+        return Episode(False, "ik_unreachable", 0)
+    rec.phase = "grasp"
+    motion.actuate_gripper(rec.step, handle, close=True, duration=0.6)
+    if handle.gripper_opening() < 0.3 * g.width or not handle.touching(world._bid["grasp"]):
+        return Episode(False, "grasp_failed", 0, {"opening": handle.gripper_opening()})
+    T_ee_obj = se3.inv(handle.ee_pose()) @ world.pose("grasp")
+
+    # -- object manipulation: closed loop, receding horizon ------------------------------------------
+    rec.phase = "policy"
+    steps, progress = 0, 0.0
+    for steps in range(1, max_steps + 1):
+        T_world_obj = world.pose("grasp")
+        rel = se3.inv(T_world_target) @ T_world_obj
+        pred, progress = policy.predict(rel)
+        rec.progress = progress
+        if progress > progress_done:
+            break
+        T_world_obj_next = T_world_target @ pred[0]
+        T_ee = handle.ee_pose()
+        T_ee_next = T_world_obj_next @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
+        dist = se3.distance(T_ee, T_ee_next)[0]
+        if not motion.move_ee_linear(rec.step, handle, T_ee, T_ee_next, duration=max(0.3, dist / SPEED),
+                                     n_waypoints=4, settle_timeout=0.3):
+            return Episode(False, "ik_unreachable", steps, {"progress": progress})
+        if not holding(handle, world, T_ee_obj):
+            return Episode(False, "slip", steps, {"progress": progress})
+    else:
+        return Episode(False, "timeout", steps, {"progress": progress})
+
+    # -- retract and reset ---------------------------------------------------------------------------
+    rec.phase = "retract"
+    if task.get("release", "open") == "return":  # carry the object back to where it started
+        T_up = se3.trans(z=0.15) @ handle.ee_pose()
+        motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_up, duration=1.0)
+        motion.move_ee_linear(rec.step, handle, T_up, T_world_start @ se3.inv(T_ee_obj), duration=2.0)
+    motion.actuate_gripper(rec.step, handle, close=False, duration=0.5)
+    T_ee = handle.ee_pose()
+    motion.move_ee_linear(rec.step, handle, T_ee, T_ee @ se3.trans(z=-PREGRASP), duration=0.8, n_waypoints=5,
+                          settle_timeout=0.2)
+    motion.move_to(rec.step, handle, handle.home_q, duration=1.5, settle_timeout=0.3)
+    for _ in range(int(settle_seconds / world.model.opt.timestep)):
+        rec.step()
+    ok, err = success(task, world)
+    return Episode(ok, "" if ok else "predicate_missed", steps, err)
+
+
+def evaluate(task: dict, robot: RobotPlugin, policy: PolicyRunner, grasp: GraspPlugin, meshes: dict[str, Mesh],
+             prompts: Prompts, episodes: int = 20, seed: int = 0, record_video: bool = True,
+             max_steps: int = 40, progress_done: float = 0.95, settle_seconds: float = 1.0) -> EvalResult:
+    """``episodes`` episodes from held-out initial scenes (never among the demo scenes)."""
+    world = SimWorld(task, robot=robot)
+    handle = robot.bind(world.model, world.data)
+    starts = sample_scenes(task, episodes + seed, held_out=True)[seed:]
+    results, video = [], None
+    bar = tqdm(starts, desc=f"evaluate {task['name']} on {robot.label}", unit="episode")
+    for i, T0 in enumerate(bar):
+        rec = Recorder(world, record=record_video and i == 0)
+        ep = run_episode(world, handle, policy, grasp, meshes, prompts, T0, task, rec, max_steps,
+                         progress_done, settle_seconds)
+        results.append(ep)
+        if rec.frames:
+            video = np.stack(rec.frames)
+        bar.set_postfix(success=f"{sum(e.success for e in results)}/{len(results)}")
+        log.info("episode %d: %s%s", i, "success" if ep.success else "failure: ", ep.cause)
+    world.close()
+    return EvalResult(robot=robot.label, episodes=results, video=video)
