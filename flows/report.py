@@ -23,10 +23,11 @@ def depth_quality(depth: DepthVideo) -> dict:
     truth = (depth.truth or {}).get("depth")
     if truth is None:
         return {}
-    valid = (truth > 0) & (depth.depth > 0)
+    est = depth.depth[depth.truth.get("depth_frames", slice(None))]
+    valid = (truth > 0) & (est > 0)
     if not valid.any():
         return {}
-    absrel = np.abs(depth.depth[valid] - truth[valid]) / truth[valid]
+    absrel = np.abs(est[valid] - truth[valid]) / truth[valid]
     return {"depth_absrel": float(absrel.mean())}
 
 

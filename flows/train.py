@@ -50,7 +50,7 @@ class Pipeline:
 
     def options(self, kind: str) -> dict:
         node = OmegaConf.to_container(self.cfg[kind], resolve=True)
-        return {k: v for k, v in node.items() if k != "name"}
+        return {k: v for k, v in node.items() if k != "name"}  # every other key is a plugin option
 
     def plugin(self, kind: str):
         return registry.load(kind, self.cfg[kind].name, **self.options(kind))
@@ -66,6 +66,7 @@ def check_plugins(cfg: DictConfig) -> None:
     """Fail before any work when a plugin name is unknown (one line, exit code 2)."""
     for kind in PLUGIN_KINDS:
         registry.check(kind, cfg[kind].name)
+    Pipeline(cfg, None).plugin("robot")  # a robot with a missing description file fails here, not at the end
 
 
 def run(cfg: DictConfig) -> dict:

@@ -125,7 +125,7 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
         return Episode(False, "ik_unreachable", 0)
     rec.phase = "grasp"
     motion.actuate_gripper(rec.step, handle, close=True, duration=0.6)
-    if handle.gripper_opening() < 0.3 * g.width or not handle.touching(world._bid["grasp"]):
+    if handle.gripper_opening() < 0.3 * g.width or not handle.touching(world.body_id("grasp")):
         return Episode(False, "grasp_failed", 0, {"opening": handle.gripper_opening()})
     T_ee_obj = se3.inv(handle.ee_pose()) @ world.pose("grasp")
 

@@ -1,0 +1,7 @@
+# video=sim: string-puppet demonstration videos rendered in the embedded world (stand-in for a video model)
+name: sim
+n_frames: 81
+fps: 16
+failure_rate: 0.15     # share of videos with an injected, labelled failure
+string_count: 4
+string_radius: 0.0015  # metres

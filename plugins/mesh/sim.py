@@ -1,0 +1,28 @@
+"""mesh=sim: the true mesh of a task object from the object library, in the object frame."""
+from __future__ import annotations
+
+import numpy as np
+
+from plugins.sim import objects
+from registry.artifacts import Capture, Masks, Mesh
+from registry.contracts import MeshPlugin
+
+
+class SimMesh(MeshPlugin):
+    version = "1"
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+
+    def reconstruct(self, capture: Capture, masks: Masks | None, name: str) -> Mesh:
+        task = (capture.truth or {}).get("task")
+        if task is None:
+            raise ValueError("mesh=sim needs a capture from capture=sim (capture.truth['task'])")
+        for role in ("grasp", "target"):
+            obj = task[role]
+            if name in (role, obj["name"]):
+                m = objects.mesh(obj)
+                return Mesh(name=obj["name"], vertices=np.asarray(m.vertices, dtype=np.float64),
+                            faces=np.asarray(m.faces, dtype=np.int64))
+        raise KeyError(f"mesh=sim: no object '{name}' in task '{task.get('name')}' "
+                       f"(known: {task['grasp']['name']}, {task['target']['name']})")

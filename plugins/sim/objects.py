@@ -1,0 +1,208 @@
+"""Procedural object library of the embedded world.
+
+An object is a list of CONVEX ``Part`` s in the object frame, so MuJoCo collides with each part
+exactly (a hollow mug is a ring of wall boxes, not one convex hull). The same parts give the visual
+mesh (one trimesh per object, the union of the part meshes), used for rendering checks, the hidden
+truth and ``mesh=sim``.
+
+Adding a type: write ``def _build_<type>(dims) -> list[Part]`` and register it in ``BUILDERS``
+(optionally an anchor function in ``ANCHORS`` for the puppet strings).
+
+Frames: every object's origin sits at the centre of its footprint on the table, z up.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+# The seed's basic colours as RGBA, chosen so the shared palette namer (plugins.common.palette) names
+# each rendered colour back correctly under the world's lighting.
+COLORS: dict[str, tuple[float, float, float, float]] = {
+    "red": (0.85, 0.10, 0.10, 1.0),
+    "orange": (0.95, 0.50, 0.10, 1.0),
+    "yellow": (0.95, 0.85, 0.10, 1.0),
+    "green": (0.15, 0.75, 0.20, 1.0),
+    "blue": (0.10, 0.35, 0.90, 1.0),
+    "purple": (0.60, 0.20, 0.85, 1.0),
+    "pink": (0.95, 0.35, 0.65, 1.0),
+    "white": (0.92, 0.92, 0.92, 1.0),
+    "gray": (0.50, 0.50, 0.50, 1.0),
+    "brown": (0.40, 0.22, 0.08, 1.0),
+    "black": (0.05, 0.05, 0.05, 1.0),
+}
+
+
+def rgba(color: str | tuple | list) -> np.ndarray:
+    """RGBA (float, 0..1) of a basic colour name, or of an explicit 3/4-tuple."""
+    if isinstance(color, str):
+        if color not in COLORS:
+            raise ValueError(f"unknown colour '{color}'; known: {', '.join(COLORS)}")
+        return np.array(COLORS[color], dtype=float)
+    c = np.asarray(color, dtype=float)
+    return np.append(c, 1.0) if c.size == 3 else c
+
+
+@dataclass
+class Part:
+    """One convex collision/visual primitive in the object frame.
+
+    ``kind``: "box" (size = half extents x, y, z) or "cylinder" (size = radius, half height), axis z.
+    """
+
+    kind: str
+    size: tuple[float, ...]
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+
+    @property
+    def quat_wxyz(self) -> np.ndarray:
+        x, y, z, w = Rotation.from_matrix(self.R).as_quat()
+        return np.array([w, x, y, z])
+
+    @property
+    def volume(self) -> float:
+        if self.kind == "box":
+            return 8.0 * float(np.prod(self.size))
+        if self.kind == "cylinder":
+            return float(np.pi * self.size[0] ** 2 * 2 * self.size[1])
+        raise ValueError(self.kind)
+
+    def trimesh(self) -> trimesh.Trimesh:
+        if self.kind == "box":
+            m = trimesh.creation.box(extents=2 * np.asarray(self.size, dtype=float))
+        elif self.kind == "cylinder":
+            m = trimesh.creation.cylinder(radius=self.size[0], height=2 * self.size[1], sections=32)
+        else:
+            raise ValueError(self.kind)
+        T = np.eye(4)
+        T[:3, :3] = self.R
+        T[:3, 3] = self.pos
+        m.apply_transform(T)
+        return m
+
+
+def _rz(a: float) -> np.ndarray:
+    return Rotation.from_euler("z", a).as_matrix()
+
+
+# ----------------------------------------------------------------------------------------- builders
+def _build_mug(dims: dict) -> list[Part]:
+    """Hollow cylinder (a ring of wall boxes reaching the table) + bottom disc + a handle along +x.
+
+    dims: radius (outer), height, wall (thickness), handle (reach of the handle beyond the wall),
+    optional segments (wall boxes, default 14)."""
+    r = float(dims.get("radius", 0.032))
+    h = float(dims.get("height", 0.09))
+    w = float(dims.get("wall", 0.006))
+    reach = float(dims.get("handle", 0.035))
+    n = int(dims.get("segments", 14))
+    parts: list[Part] = []
+    rc = r - w / 2
+    half_t = r * np.tan(np.pi / n)  # tangential half length: neighbours meet at the outer radius
+    for i in range(n):
+        a = (i + 0.5) * 2 * np.pi / n  # offset so no wall box sits exactly where the handle joins
+        parts.append(Part("box", (w / 2, half_t, h / 2), (rc * np.cos(a), rc * np.sin(a), h / 2), _rz(a)))
+    parts.append(Part("cylinder", (r - w * 0.9, w / 2), (0.0, 0.0, w / 2)))  # bottom
+    # handle: two arms from the wall and a vertical grip, in the x-z plane
+    t = 0.008  # bar thickness
+    half_y = 0.006
+    x0 = r - w / 2
+    x1 = r + reach
+    z_lo, z_hi = 0.22 * h, 0.82 * h
+    arm_half_x = (x1 - x0) / 2
+    for z in (z_lo, z_hi):
+        parts.append(Part("box", (arm_half_x, half_y, t / 2), ((x0 + x1) / 2, 0.0, z)))
+    parts.append(Part("box", (t / 2, half_y, (z_hi - z_lo) / 2 + t / 2), (x1 - t / 2, 0.0, (z_lo + z_hi) / 2)))
+    return parts
+
+
+def _build_coffee_machine(dims: dict) -> list[Part]:
+    """Base plate (drip tray), back column at -x, top overhang towards +x, nozzle under it above (0, 0).
+
+    dims: base [x, y, z] full sizes, column (thickness along x), height (overall), overhang (length of
+    the top beyond the column's front face), nozzle (height of the nozzle tip above the table),
+    optional width (of column and top along y, default 0.85 x base y), top (thickness, default 0.04).
+    """
+    bx, by, bz = (float(v) for v in dims.get("base", (0.18, 0.16, 0.015)))
+    col = float(dims.get("column", 0.05))
+    H = float(dims.get("height", 0.30))
+    over = float(dims.get("overhang", 0.12))
+    tip = float(dims.get("nozzle", 0.24))
+    wy = float(dims.get("width", 0.85 * by))
+    top = float(dims.get("top", 0.04))
+    xb = -bx / 2  # back edge
+    xf = xb + col  # column front face
+    parts = [
+        Part("box", (bx / 2, by / 2, bz / 2), (0.0, 0.0, bz / 2)),  # base / drip tray
+        Part("box", (col / 2, wy / 2, (H - bz) / 2), (xb + col / 2, 0.0, bz + (H - bz) / 2)),  # column
+    ]
+    x_end = max(xf + over, 0.03)
+    parts.append(Part("box", ((x_end - xf) / 2, wy / 2, top / 2), ((xf + x_end) / 2, 0.0, H - top / 2)))  # top
+    nz_top = H - top
+    if tip < nz_top:
+        parts.append(Part("cylinder", (0.012, (nz_top - tip) / 2), (0.0, 0.0, (tip + nz_top) / 2)))  # nozzle
+    return parts
+
+
+def _build_box(dims: dict) -> list[Part]:
+    """A plain box resting on the table. dims: size [x, y, z] full sizes."""
+    sx, sy, sz = (float(v) for v in dims.get("size", (0.05, 0.05, 0.05)))
+    return [Part("box", (sx / 2, sy / 2, sz / 2), (0.0, 0.0, sz / 2))]
+
+
+BUILDERS: dict[str, Callable[[dict], list[Part]]] = {
+    "mug": _build_mug,
+    "coffee_machine": _build_coffee_machine,
+    "box": _build_box,
+}
+
+
+def _mug_anchors(dims: dict, n: int) -> np.ndarray:
+    r = float(dims.get("radius", 0.032)) - float(dims.get("wall", 0.006)) / 2
+    h = float(dims.get("height", 0.09))
+    a = np.pi / 2 + 2 * np.pi * (np.arange(n) + 0.5) / n
+    return np.stack([r * np.cos(a), r * np.sin(a), np.full(n, h)], axis=1)
+
+
+ANCHORS: dict[str, Callable[[dict, int], np.ndarray]] = {"mug": _mug_anchors}
+
+
+# ----------------------------------------------------------------------------------------- public
+def parts(obj: dict) -> list[Part]:
+    """Convex parts of a task object (``{"type", "dims", ...}``), in the object frame."""
+    kind = obj["type"]
+    if kind not in BUILDERS:
+        raise ValueError(f"unknown object type '{kind}'; known: {', '.join(BUILDERS)}")
+    return BUILDERS[kind](dict(obj.get("dims") or {}))
+
+
+def mesh(obj: dict) -> trimesh.Trimesh:
+    """Visual mesh of a task object: the union (concatenation) of its parts' meshes, object frame."""
+    return trimesh.util.concatenate([p.trimesh() for p in parts(obj)])
+
+
+def height(obj: dict) -> float:
+    """Top of the object above its origin (the table), metres."""
+    return float(mesh(obj).bounds[1, 2])
+
+
+def anchors(obj: dict, n: int = 4) -> np.ndarray:
+    """``n`` string attachment points (n x 3, object frame) on the object's top."""
+    kind = obj["type"]
+    if kind in ANCHORS:
+        return ANCHORS[kind](dict(obj.get("dims") or {}), n)
+    lo, hi = mesh(obj).bounds
+    c = (lo + hi) / 2
+    rad = 0.35 * float(np.min(hi[:2] - lo[:2]))
+    a = np.pi / 4 + 2 * np.pi * np.arange(n) / n
+    return np.stack([c[0] + rad * np.cos(a), c[1] + rad * np.sin(a), np.full(n, hi[2])], axis=1)
+
+
+def footprint_radius(obj: dict) -> float:
+    """Radius of the smallest origin-centred disc holding the object's footprint."""
+    v = mesh(obj).vertices
+    return float(np.max(np.linalg.norm(v[:, :2], axis=1)))

@@ -1,0 +1,83 @@
+"""Re-rendering a sim video's hidden truth at any frame times (for depth=sim, segmenter=sim, metrics).
+
+A sim ``Video.truth`` holds: fps, times, poses {"grasp", "target"} (T x 4 x 4 world), T_world_cam,
+failure, failure_info, scene, task (the plain task dict), width, height. Frame ``i`` of a (possibly
+interpolated) video is at time ``i / video.fps``; the truth poses are resampled there.
+
+A one-frame "video" of an initial scene may instead carry a capture's truth (``Capture.truth``:
+T_world_grasp per scene, T_world_target, task); ``video.scene`` then picks the scene, held still.
+"""
+from __future__ import annotations
+
+import json
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from plugins.sim.puppet import morph_effects
+from plugins.sim.world import SimWorld
+from registry import se3
+from registry.artifacts import Video
+
+_CACHE: "OrderedDict[tuple, SimWorld]" = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def plain(task) -> dict:
+    """A plain-dict copy of a task (accepts OmegaConf configs)."""
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(task, DictConfig):
+            return OmegaConf.to_container(task, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return json.loads(json.dumps(task, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+def cached_world(task: dict, height: int = 480, width: int = 640) -> SimWorld:
+    """A world for ``task`` reused per thread (a world's state is not shared between threads)."""
+    key = (json.dumps(plain(task), sort_keys=True), int(height), int(width), threading.get_ident())
+    with _CACHE_LOCK:
+        w = _CACHE.get(key)
+        if w is not None:
+            _CACHE.move_to_end(key)
+            return w
+    w = SimWorld(plain(task), height=height, width=width)
+    with _CACHE_LOCK:
+        _CACHE[key] = w
+        while len(_CACHE) > 8:
+            _CACHE.popitem(last=False)[1].close()
+    return w
+
+
+def require_truth(video: Video, who: str) -> dict:
+    t = video.truth
+    if not t or "task" not in t or ("poses" not in t and "T_world_grasp" not in t):
+        raise ValueError(f"{who}: this plugin replays the simulator's hidden truth and needs a video "
+                         f"from video=sim (video.truth with 'poses' and 'task'); got truth=None")
+    return t
+
+
+def frame_states(video: Video) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """(times, T_world_grasp, T_world_target, effects) at every frame of ``video``."""
+    tr = require_truth(video, "sim replay")
+    times = np.arange(len(video.frames)) / float(video.fps)
+    if "poses" not in tr:  # a capture's still scene
+        n = len(times)
+        g = np.repeat(np.asarray(tr["T_world_grasp"][video.scene], dtype=float)[None], n, axis=0)
+        tg = np.repeat(np.asarray(tr["T_world_target"], dtype=float)[None], n, axis=0)
+        return times, g, tg, [None] * n
+    t0 = np.asarray(tr["times"], dtype=float)
+    g = se3.resample(np.asarray(tr["poses"]["grasp"]), t0, times)
+    tg = se3.resample(np.asarray(tr["poses"]["target"]), t0, times)
+    src = np.clip(np.round(times * float(tr["fps"])).astype(int), 0, len(t0) - 1)
+    effects = [morph_effects(tr.get("failure_info"), int(k)) for k in src]
+    return times, g, tg, effects
+
+
+def replay_world(video: Video) -> SimWorld:
+    tr = require_truth(video, "sim replay")
+    H, W = video.frames.shape[1:3]
+    return cached_world(tr["task"], H, W)

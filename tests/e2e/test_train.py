@@ -1,0 +1,143 @@
+"""End to end on tiny settings, in a fresh directory: a cold run, an identical rerun (all cache hits),
+a policy-only change, and an out-of-tree plugin selected from the command line."""
+import os
+import re
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+TINY = ["task=place", "robot=panda", "capture.n_scenes=4", "eval.episodes=2", "eval.max_steps=25",
+        "policy.train_steps=300", "policy.warmup_steps=50", "policy.batch_size=32", "video.failure_rate=0.0",
+        "eval.record_video=true"]
+
+
+def _extra_plugin(root: Path) -> Path:
+    """A throwaway plugin package: a filter that rejects every other demonstration."""
+    pkg = root / "marionette_extra"
+    (pkg / "conf" / "filter").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "conf" / "__init__.py").write_text("")
+    (pkg / "conf" / "filter" / "every_other.yaml").write_text("name: every_other\nkeep_first: true\n")
+    (pkg / "filters.py").write_text(textwrap.dedent("""
+        from registry.artifacts import FilterVerdict
+        from registry.contracts import FilterPlugin
+
+        class EveryOther(FilterPlugin):
+            def __init__(self, keep_first=True, **kw):
+                super().__init__(keep_first=keep_first, **kw)
+                self.keep_first = keep_first
+
+            def judge(self, demos, tracks, task):
+                keep = [(i % 2 == 0) == self.keep_first for i in range(len(demos))]
+                return FilterVerdict(keep, ["" if k else "every_other: odd scene" for k in keep])
+    """))
+    (root / "pyproject.toml").write_text(textwrap.dedent("""
+        [build-system]
+        requires = ["setuptools>=68"]
+        build-backend = "setuptools.build_meta"
+        [project]
+        name = "marionette-extra-test"
+        version = "0.0.1"
+        [project.entry-points."marionette.filter"]
+        every_other = "marionette_extra.filters:EveryOther"
+        [tool.setuptools.packages.find]
+        include = ["marionette_extra*"]
+        [tool.setuptools.package-data]
+        marionette_extra = ["conf/**/*.yaml"]
+    """))
+    target = root / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(root)], check=True)
+    return target
+
+
+def _train(cwd: Path, args: list[str], env: dict) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "flows.train", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("e2e")
+    site = _extra_plugin(root / "extra")
+    env = {**os.environ, "MUJOCO_GL": "egl", "MARIONETTE_HOME": str(root / ".marionette"),
+           "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
+    return root, env
+
+
+def _hits(out: str) -> tuple[int, int]:
+    m = re.search(r"cache: (\d+)/(\d+) node runs were cache hits", out)
+    assert m, out[-3000:]
+    return int(m.group(1)), int(m.group(2))
+
+
+def _table(out: str) -> dict[str, tuple[int, int]]:
+    rows = {}
+    for m in re.finditer(r"^\| (\w+) \| (\d+) \| (\d+)/\d+ \|", out, re.M):
+        rows[m.group(1)] = (int(m.group(2)), int(m.group(3)))
+    return rows
+
+
+def _kill_after_videos(cwd: Path, env: dict, n: int = 2, timeout: float = 600) -> None:
+    """Start a run and kill it once ``n`` videos are stored (a crash mid-way)."""
+    proc = subprocess.Popen([sys.executable, "-m", "flows.train", *TINY], cwd=cwd, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    videos = Path(env["MARIONETTE_HOME"]) / "artifacts" / "video"
+    t0 = time.time()
+    while time.time() - t0 < timeout and proc.poll() is None:
+        if videos.is_dir() and len(list(videos.glob("*.joblib"))) >= n:
+            break
+        time.sleep(0.2)
+    proc.kill()
+    proc.wait()
+
+
+def test_killed_run_resumes_then_cached_rerun_then_policy_change(workdir):
+    root, env = workdir
+    _kill_after_videos(root, env)
+    assert not list((root / ".marionette" / "artifacts").rglob("*.tmp")), "half-written entries left"
+    cold = _train(root, TINY, env)
+    assert cold.returncode == 0, cold.stderr[-4000:]
+    assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/2\)", cold.stdout)
+    assert re.search(r"mlflow run id: [0-9a-f]{32}", cold.stdout)
+    hits, runs = _hits(cold.stdout)
+    assert runs > 10 and hits >= 3  # capture, prompts and the finished videos came from the cache
+    assert _table(cold.stdout)["policy"] == (1, 0)
+    assert (root / "mlflow.db").exists() and (root / ".marionette" / "artifacts").is_dir()
+
+    again = _train(root, TINY, env)
+    assert again.returncode == 0, again.stderr[-4000:]
+    hits, runs = _hits(again.stdout)
+    assert hits == runs, again.stdout[-3000:]
+
+    reseed = _train(root, TINY + ["policy.seed=1"], env)
+    assert reseed.returncode == 0, reseed.stderr[-4000:]
+    table = _table(reseed.stdout)
+    recomputed = {node for node, (n, h) in table.items() if h < n}
+    assert recomputed == {"policy", "evaluate"}, table
+
+
+def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
+    root, env = workdir
+    args = TINY + ["filter=every_other", "hydra.searchpath=[pkg://marionette_extra.conf]"]
+    out = _train(root, args, env)
+    assert out.returncode == 0, out.stderr[-4000:]
+    assert "demos kept: 2/4" in out.stdout and "every_other: odd scene" in out.stdout
+
+
+@pytest.mark.parametrize("args, expect", [
+    (["tracker=icpp"], "unknown tracker plugin 'icpp'"),
+    (["task=plac"], "unknown task 'plac'"),
+    (["policy.seed=="], "malformed override"),
+    (["robot.description=robots/nowhere/arm.urdf"], "description file not found"),
+])
+def test_bad_command_lines_fail_with_one_line(workdir, args, expect):
+    root, env = workdir
+    out = _train(root, args, env)
+    assert out.returncode == 2
+    lines = [ln for ln in out.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and expect in lines[0], out.stderr

@@ -1,0 +1,147 @@
+"""UrdfRobot (Panda): YAML -> MjSpec, Pinocchio FK vs MuJoCo, IK, errors, motion primitives."""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco
+import numpy as np
+import pytest
+
+from registry import se3
+from tests.robot._scene import build_scene, make_robot, robot_options
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return make_robot("panda")
+
+
+@pytest.fixture()
+def sim(panda):
+    model, data = build_scene(panda)
+    handle = panda.bind(model, data)
+    handle.reset()
+    return model, data, handle
+
+
+def test_yaml_loads_and_spec_compiles(panda, sim):
+    model, data, h = sim
+    assert panda.label == "panda"
+    assert model.nu == 7 + 2  # arm + one actuator per finger
+    names = [model.actuator(i).name for i in range(model.nu)]
+    assert all(n.startswith("panda/") for n in names)
+    assert model.site("panda/grasp").id >= 0
+    assert np.allclose(h.q(), h.home_q)
+    assert h.gripper_opening() == pytest.approx(h.max_opening, abs=1e-6)
+    # gravity compensation on the robot bodies, none on the mug
+    rb = [model.body(i).name for i in range(model.nbody) if model.body(i).name.startswith("panda/")]
+    assert all(model.body_gravcomp[model.body(n).id] == 1.0 for n in rb)
+    assert model.body_gravcomp[model.body("mug").id] == 0.0
+    # at home, holding still: no drift
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    assert np.max(np.abs(h.q() - h.home_q)) < 1e-3
+
+
+def test_base_transform_is_respected(panda):
+    spec = mujoco.MjSpec()
+    T_wb = se3.trans(0.1, -0.2, 0.05) @ se3.rot("z", 0.7)
+    panda.attach(spec, T_wb)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    h = panda.bind(model, data)
+    assert np.allclose(h.T_world_base, T_wb, atol=1e-9)
+    h.reset()
+    assert np.abs(h.fk(h.home_q) - h.ee_pose()).max() < 1e-6
+
+
+def test_pinocchio_fk_matches_mujoco(sim):
+    model, data, h = sim
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(h.lower, h.upper)
+        h.reset(q)
+        dt, dr = se3.distance(h.fk(q), h.ee_pose())
+        assert dt < 1e-3 and dr < 1e-3
+
+
+def test_ik_reaches_reachable_poses(sim):
+    model, data, h = sim
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        q_true = rng.uniform(h.lower * 0.8, h.upper * 0.8)
+        T = h.fk(q_true)
+        q = h.ik(T, h.home_q)
+        assert q is not None
+        assert np.all(q >= h.lower - 1e-9) and np.all(q <= h.upper + 1e-9)
+        h.reset(q)
+        dt, dr = se3.distance(h.ee_pose(), T)
+        assert dt < 0.005 and dr < np.deg2rad(3.0)
+
+
+def test_ik_table_top_poses_and_unreachable(sim):
+    model, data, h = sim
+    down = se3.rot("x", np.pi)  # z pointing down
+    for x, y, z in [(0.4, -0.2, 0.05), (0.6, 0.2, 0.1), (0.5, -0.05, 0.3)]:
+        q = h.ik(se3.trans(x, y, z) @ down, h.home_q)
+        assert q is not None
+    assert h.ik(se3.trans(1.5, 0.0, 0.3) @ down, h.home_q) is None
+
+
+def test_missing_description_one_line_error():
+    opts = robot_options("panda")
+    opts["description"] = "example-robot-data/robots/nope/urdf/nope.urdf"
+    from plugins.robot.urdf import UrdfRobot
+
+    with pytest.raises(FileNotFoundError) as e:
+        UrdfRobot(**opts)
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert msg.startswith("robot 'panda': description file not found: ") and msg.endswith("nope.urdf")
+
+
+def test_motion_move_to_and_linear(sim):
+    from plugins.robot import motion
+
+    model, data, h = sim
+
+    def step():
+        mujoco.mj_step(model, data)
+
+    q_goal = h.home_q + np.array([0.3, 0.2, -0.2, 0.3, 0.2, -0.3, 0.4])
+    assert motion.move_to(step, h, q_goal, duration=1.0)
+    assert np.max(np.abs(h.q() - q_goal)) < 2e-3
+    T0 = h.ee_pose()
+    T1 = se3.trans(0.0, 0.1, -0.1) @ T0
+    assert motion.move_ee_linear(step, h, T0, T1, duration=1.0, n_waypoints=8)
+    dt, dr = se3.distance(h.ee_pose(), T1)
+    assert dt < 0.003 and dr < np.deg2rad(1.0)
+    q_before = h.q()
+    assert not motion.move_ee_linear(step, h, T1, se3.trans(1.5, 0, 0) @ T1, duration=0.5)
+    assert np.allclose(h.q(), q_before, atol=1e-6)  # did not move
+
+
+def test_gripper_closes_and_opens(sim):
+    from plugins.robot import motion
+
+    model, data, h = sim
+
+    def step():
+        mujoco.mj_step(model, data)
+
+    assert motion.actuate_gripper(step, h, True, 0.5) < 0.003
+    assert motion.actuate_gripper(step, h, False, 0.5) > h.max_opening - 0.003
+
+
+def test_entry_points_load_from_yaml():
+    import yaml
+
+    import registry
+    from tests.robot._scene import CONF
+
+    cfg = yaml.safe_load((CONF / "robot" / "panda.yaml").read_text())
+    robot = registry.load("robot", cfg["name"], **{k: v for k, v in cfg.items() if k != "name"})
+    assert type(robot).__name__ == "UrdfRobot"
+    gcfg = yaml.safe_load((CONF / "grasp" / "antipodal.yaml").read_text())
+    grasp = registry.load("grasp", gcfg["name"], **{k: v for k, v in gcfg.items() if k != "name"})
+    assert type(grasp).__name__ == "AntipodalGrasp" and grasp.n_samples == 400
