@@ -12,3 +12,5 @@ os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
 os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
 os.environ.setdefault("PREFECT_LOGGING_TO_API_ENABLED", "false")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Prefect creates its home without parents; a fresh working directory has none
+Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)

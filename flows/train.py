@@ -202,9 +202,15 @@ def evaluate(p: Pipeline, checkpoint: str, meshes: dict, prompts, eval_cfg: dict
     return rollout(p.task, p.plugin("robot"), runner, p.plugin("grasp"), meshes, prompts, **eval_cfg)
 
 
+def quiet_libraries() -> None:
+    """Our own lines say what happened; Prefect's run records and HTTP chatter stay out of the console."""
+    for name in ("prefect", "httpx", "httpcore", "alembic", "mlflow", "urllib3", "trimesh", "OpenGL"):
+        logging.getLogger(name).setLevel(logging.CRITICAL if name == "prefect" else logging.WARNING)
+
+
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> float:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    quiet_libraries()
     try:
         out = run(cfg)
     except (registry.UnknownPlugin, steps.StepError, FileNotFoundError) as e:

@@ -47,7 +47,7 @@ def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float
 class TrajectoryFilter(FilterPlugin):
     version = "1"
 
-    def __init__(self, max_step_m: float = 0.03, max_step_deg: float = 20.0, target_still_m: float = 0.02,
+    def __init__(self, max_step_m: float = 0.06, max_step_deg: float = 20.0, target_still_m: float = 0.02,
                  min_valid: float = 0.9, final_tol_m: float = 0.03, final_tol_deg: float = 20.0, **kw):
         super().__init__(**kw)
         self.max_step_m, self.max_step_deg = max_step_m, max_step_deg

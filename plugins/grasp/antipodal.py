@@ -40,8 +40,11 @@ def _oriented(mesh: Mesh) -> trimesh.Trimesh:
 
 
 def ray_first_hit(tm: trimesh.Trimesh, origins: np.ndarray, dirs: np.ndarray, eps: float = 1e-9,
-                  chunk: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest hit (t > 0) of each ray on the mesh: (distance, face index); inf / -1 where none."""
+                  chunk: int = 200_000, farthest_within: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest hit (t > 0) of each ray on the mesh: (distance, face index); inf / -1 where none.
+
+    With ``farthest_within``, the farthest hit closer than that instead: where a closing jaw that starts
+    outside the object first touches it from the other side (across a hollow body, not its wall)."""
     tri = tm.triangles
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     n_rays, n_f = len(origins), len(tri)
@@ -61,8 +64,13 @@ def ray_first_hit(tm: trimesh.Trimesh, origins: np.ndarray, dirs: np.ndarray, ep
         v = np.einsum("rk,rfk->rf", d[:, 0], q) * inv
         t = np.einsum("fk,rfk->rf", e2, q) * inv
         hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-6)
-        t = np.where(hit, t, np.inf)
-        f = np.argmin(t, axis=1)
+        if farthest_within is not None:
+            t = np.where(hit & (t < farthest_within), t, -np.inf)
+            f = np.argmax(t, axis=1)
+            t = np.where(np.isfinite(t), t, np.inf)
+        else:
+            t = np.where(hit, t, np.inf)
+            f = np.argmin(t, axis=1)
         best_t[a:a + step] = t[np.arange(len(f)), f]
         best_f[a:a + step] = np.where(np.isfinite(best_t[a:a + step]), f, -1)
     return best_t, best_f
@@ -144,7 +152,12 @@ class AntipodalGrasp(GraspPlugin):
         rng_seed = self.seed
         pts, fidx = trimesh.sample.sample_surface(tm, self.n_samples, seed=rng_seed)
         n1 = tm.face_normals[fidx]
-        t, f2 = ray_first_hit(tm, pts - 1e-5 * n1, -n1)
+        # both the nearest opposite face (pinching a wall) and the farthest within reach (the whole body)
+        t_near, f_near = ray_first_hit(tm, pts - 1e-5 * n1, -n1)
+        t_far, f_far = ray_first_hit(tm, pts - 1e-5 * n1, -n1, farthest_within=max_width)
+        far = (f_far >= 0) & (t_far > t_near + 1e-4)
+        pts, n1 = np.concatenate([pts, pts[far]]), np.concatenate([n1, n1[far]])
+        t, f2 = np.concatenate([t_near, t_far[far]]), np.concatenate([f_near, f_far[far]])
         ok = f2 >= 0
         p1, n1, t, f2 = pts[ok], n1[ok], t[ok], f2[ok]
         p2 = p1 - n1 * t[:, None]

@@ -87,6 +87,19 @@ def choose_grasp(handle, grasps, T_world_obj, final_world, max_tries: int = 12):
     return None
 
 
+def step_towards(rec: Recorder, handle, T_ee: np.ndarray, T_ee_next: np.ndarray) -> bool:
+    """Move the hand to ``T_ee_next``: a straight Cartesian line if IK allows, else a joint-space move."""
+    duration = max(0.3, se3.distance(T_ee, T_ee_next)[0] / SPEED)
+    if motion.move_ee_linear(rec.step, handle, T_ee, T_ee_next, duration=duration, n_waypoints=4,
+                             settle_timeout=0.3):
+        return True
+    q = handle.ik(T_ee_next, handle.q())
+    if q is None:
+        return False
+    motion.move_to(rec.step, handle, q, duration=duration, settle_timeout=0.3)
+    return True
+
+
 def holding(handle, world: SimWorld, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
     """The object is still where the grasp put it in the hand (no slip, not dropped)."""
     T = se3.inv(handle.ee_pose()) @ world.pose("grasp")
@@ -142,9 +155,7 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
         T_world_obj_next = T_world_target @ pred[0]
         T_ee = handle.ee_pose()
         T_ee_next = T_world_obj_next @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
-        dist = se3.distance(T_ee, T_ee_next)[0]
-        if not motion.move_ee_linear(rec.step, handle, T_ee, T_ee_next, duration=max(0.3, dist / SPEED),
-                                     n_waypoints=4, settle_timeout=0.3):
+        if not step_towards(rec, handle, T_ee, T_ee_next):
             return Episode(False, "ik_unreachable", steps, {"progress": progress})
         if not holding(handle, world, T_ee_obj):
             return Episode(False, "slip", steps, {"progress": progress})
