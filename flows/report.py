@@ -31,6 +31,23 @@ def depth_quality(depth: DepthVideo) -> dict:
     return {"depth_absrel": float(absrel.mean())}
 
 
+def mask_quality(masks) -> dict:
+    """Mean IoU of each object's mask against the true visible pixels (on the frames the truth has)."""
+    truth = getattr(masks, "truth", None)
+    if not truth:
+        return {}
+    est = masks.index[truth["frames"]]
+    ious = []
+    for i in range(len(masks.labels)):
+        a, b = est == i + 1, truth["index"] == i + 1
+        union = (a | b).sum(axis=(1, 2))
+        inter = (a & b).sum(axis=(1, 2))
+        ok = union > 0
+        if ok.any():
+            ious.append(float((inter[ok] / union[ok]).mean()))
+    return {"mask_iou": float(np.mean(ious))} if ious else {}
+
+
 def track_quality(track: PoseTrack) -> dict:
     truth = track.truth or {}
     if "poses" not in truth or "T_world_cam" not in truth:

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from prefect import flow
@@ -97,8 +98,8 @@ def _dag(cfg: DictConfig, store: ArtifactStore, nodes: NodeLog) -> dict:
     # -- one chain per initial scene: video -> interpolate -> depth -> calibrate, segment -> track ----
     stereo_masks = runner.submit(
         "segmenter", p.key("segmenter", "segmenter", [capture, prompts], "stereo"),
-        lambda: p.plugin("segmenter").segment(stereo_video(capture.load()), prompts.load().objects),
-        label="segmenter-stereo")
+        lambda: segment_video(p, stereo_video(capture.load()), prompts.load().objects),
+        label="segmenter-stereo", measure=report.mask_quality)
     meshes = runner.submit(
         "mesh", p.key("mesh", "mesh", [capture, prompts, stereo_masks]),
         lambda: {name: p.plugin("mesh").reconstruct(capture.load(), runner.store.get(stereo_masks.node, stereo_masks.key), name)
@@ -126,8 +127,8 @@ def _dag(cfg: DictConfig, store: ArtifactStore, nodes: NodeLog) -> dict:
             after=[rel], label=f"calibrate-{i}", measure=report.depth_quality)
         masks = runner.submit(
             "segmenter", p.key("segmenter", "segmenter", [fast, prompts]),
-            _bind(lambda v: p.plugin("segmenter").segment(_get(runner, v), prompts.load().objects), fast),
-            after=[fast], label=f"segmenter-{i}")
+            _bind(lambda v: segment_video(p, _get(runner, v), prompts.load().objects), fast),
+            after=[fast], label=f"segmenter-{i}", measure=report.mask_quality)
         track = runner.submit(
             "tracker", p.key("tracker", "tracker", [fast, metric, masks, meshes]),
             _bind(lambda v, d, m: track_video(p, _get(runner, v), _get(runner, d), _get(runner, m),
@@ -165,6 +166,17 @@ def _dag(cfg: DictConfig, store: ArtifactStore, nodes: NodeLog) -> dict:
             "filter": verdict, "policy": policy, "evaluate": result}
 
 
+def segment_video(p: Pipeline, video: Video, labels: list[str]):
+    masks = p.plugin("segmenter").segment(video, labels)
+    if video.truth is not None:  # quality against the hidden truth, on every 20th frame (metrics only)
+        from plugins.segmenter.sim import truth_masks
+
+        step = 20
+        sub = Video(frames=video.frames[::step], fps=video.fps / step, scene=video.scene, truth=video.truth)
+        masks.truth = {"frames": np.arange(0, len(video.frames), step), "index": truth_masks(sub, labels).index}
+    return masks
+
+
 def track_video(p: Pipeline, video: Video, depth, masks, meshes: dict, camera):
     track = p.plugin("tracker").track(video, depth, masks, meshes, camera)
     track.truth = video.truth  # for the sim filter and the metrics only
@@ -189,10 +201,7 @@ def kept(demos: list, verdict) -> list:
 
 def stereo_video(capture: Capture) -> Video:
     """The stereo pair's left image as a one-frame video (what the segmenter takes)."""
-    truth = None
-    if capture.truth is not None:
-        truth = {"capture": capture.truth, "scene": capture.stereo_scene, "task": capture.task}
-    return Video(frames=capture.stereo.left[None], fps=0.0, scene=capture.stereo_scene, truth=truth)
+    return Video(frames=capture.stereo.left[None], fps=1.0, scene=capture.stereo_scene, truth=capture.truth)
 
 
 def evaluate(p: Pipeline, checkpoint: str, meshes: dict, prompts, eval_cfg: dict):

@@ -6,11 +6,13 @@ declares its own.
 """
 from __future__ import annotations
 
+import ast
 import difflib
 import hashlib
+import importlib
 import importlib.metadata as md
+import importlib.util
 import inspect
-import sys
 from functools import lru_cache
 
 from registry.contracts import KINDS, Plugin
@@ -68,16 +70,52 @@ def load(kind: str, name: str, **options) -> Plugin:
     return plugin_class(kind, name)(**options)
 
 
-def identity(kind: str, name: str) -> dict[str, str]:
-    """What of a plugin's code enters cache keys: its name, declared version and module source hash."""
-    cls = plugin_class(kind, name)
-    module = sys.modules[cls.__module__]
+def _source(module_name: str) -> str:
     try:
-        source = inspect.getsource(module)
-    except (OSError, TypeError):
-        source = ""
-    return {
-        "plugin": name,
-        "version": str(getattr(cls, "version", "1")),
-        "source": hashlib.sha256(source.encode()).hexdigest()[:16],
-    }
+        return inspect.getsource(importlib.import_module(module_name))
+    except (OSError, TypeError, ImportError):
+        return ""
+
+
+def _local_imports(module_name: str, source: str) -> set[str]:
+    """Modules of the same top-level package that ``source`` imports (``plugins.sim.world`` ...)."""
+    top = module_name.split(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.split(".")[0] == top)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == top:
+            found.add(node.module)
+            if _is_package(node.module):  # "from plugins.sim import world" names a module
+                found.update(f"{node.module}.{a.name}" for a in node.names
+                             if importlib.util.find_spec(f"{node.module}.{a.name}") is not None)
+    return found
+
+
+def _is_package(name: str) -> bool:
+    spec = importlib.util.find_spec(name)
+    return spec is not None and spec.submodule_search_locations is not None
+
+
+@lru_cache(maxsize=None)
+def code_hash(module_name: str) -> str:
+    """Hash of a module's source and of every module of its own package it imports, transitively, so
+    that a change in a helper module (``plugins/sim/world.py``) invalidates the plugins built on it."""
+    seen: dict[str, str] = {}
+    todo = [module_name]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen[name] = _source(name)
+        todo.extend(_local_imports(name, seen[name]) - seen.keys())
+    digest = hashlib.sha256()
+    for name in sorted(seen):
+        digest.update(name.encode() + b"\0" + seen[name].encode())
+    return digest.hexdigest()[:16]
+
+
+def identity(kind: str, name: str) -> dict[str, str]:
+    """What of a plugin's code enters cache keys: its name, declared version and code hash."""
+    cls = plugin_class(kind, name)
+    return {"plugin": name, "version": str(getattr(cls, "version", "1")), "source": code_hash(cls.__module__)}

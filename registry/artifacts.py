@@ -82,6 +82,7 @@ class Masks:
     labels: list[str]
     index: np.ndarray  # T x H x W uint8
     scores: np.ndarray | None = None  # T x len(labels) detection confidences
+    truth: dict[str, Any] | None = None  # true masks of some frames, attached by the pipeline for metrics
 
     def of(self, label: str) -> np.ndarray:
         return self.index == (self.labels.index(label) + 1)

@@ -14,3 +14,6 @@ w_centre: 0.5
 table_z: 0.0
 clearance: 0.0          # extra margin added to every sphere radius (m)
 max_grasps: 64
+w_com: 1.0              # score for a closing axis through the centre of mass (no twist in the hand)
+max_com_offset: 0.04    # m; farther and gravity twists the object about the fingers (a rim pinch)
+approach_path: [0.05, 0.10]   # m back along the approach: the way in must be clear at the start

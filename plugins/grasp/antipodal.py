@@ -127,12 +127,14 @@ class AntipodalGrasp(GraspPlugin):
                  seed: int = 0, standoff: float = 0.0, width_margin: float = 0.01, min_width: float = 0.005,
                  max_up_deg: float = 0.0, w_antipodal: float = 1.0, w_top: float = 0.5,
                  w_centre: float = 0.5, table_z: float = 0.0, clearance: float = 0.0,
-                 max_grasps: int = 64, **options: Any):
+                 max_grasps: int = 64, w_com: float = 1.0, max_com_offset: float = 0.04,
+                 approach_path: tuple = (0.05, 0.10), **options: Any):
         super().__init__(n_samples=n_samples, friction_cone_deg=friction_cone_deg,
                          approach_angles=approach_angles, seed=seed, standoff=standoff,
                          width_margin=width_margin, min_width=min_width, max_up_deg=max_up_deg,
                          w_antipodal=w_antipodal, w_top=w_top, w_centre=w_centre, table_z=table_z,
-                         clearance=clearance, max_grasps=max_grasps, **options)
+                         clearance=clearance, max_grasps=max_grasps, w_com=w_com,
+                         max_com_offset=max_com_offset, approach_path=list(approach_path), **options)
         self.n_samples = int(n_samples)
         self.cone = np.deg2rad(float(friction_cone_deg))
         self.n_angles = int(approach_angles)
@@ -145,6 +147,9 @@ class AntipodalGrasp(GraspPlugin):
         self.table_z = float(table_z)
         self.clearance = float(clearance)
         self.max_grasps = int(max_grasps)
+        # the closing axis should pass near the centre of mass, or gravity twists the object in the hand
+        self.w_com, self.max_com_offset = float(w_com), float(max_com_offset)
+        self.approach_path = [float(d) for d in approach_path]  # the hand's way in, checked at the start
         self.last_stats: dict[str, int] = {}
 
     # -- step 1: antipodal pairs in the object frame
@@ -213,7 +218,12 @@ class AntipodalGrasp(GraspPlugin):
         extent = float(np.linalg.norm(tm.extents)) / 2 + 1e-9
         d_centre = np.linalg.norm(P - centre, axis=1) / extent
         w_a, w_t, w_c = self.w
-        score = w_a * Qa + w_t * np.clip(-z_world[:, 2], 0.0, 1.0) + w_c * (1.0 - np.clip(d_centre, 0.0, 1.0))
+        rel = centre - P
+        d_com = np.linalg.norm(rel - np.einsum("ij,ij->i", rel, Y)[:, None] * Y, axis=1)
+        keep &= d_com <= self.max_com_offset
+        stats["near_com"] = int(keep.sum())
+        score = (w_a * Qa + w_t * np.clip(-z_world[:, 2], 0.0, 1.0) + w_c * (1.0 - np.clip(d_centre, 0.0, 1.0))
+                 + self.w_com * (1.0 - np.clip(d_com / extent, 0.0, 1.0)))
 
         # -- step 4: sphere filter
         idx = np.nonzero(keep)[0]
@@ -226,7 +236,6 @@ class AntipodalGrasp(GraspPlugin):
             stats["table"] = int(ok.sum())
             # the object itself (hand fully open around it)
             obj_field = SurfaceField(tm, seed=self.seed)
-            co = np.einsum("ij,nsj->nsi", T_obj_ee[idx][0, :3, :3] * 0 + np.eye(3), cw)  # placeholder shape
             c_obj = (cw - T_world_obj[:3, 3]) @ R_wo  # world -> object frame
             hit = obj_field.penetrates(c_obj.reshape(-1, 3), rr.reshape(-1), self.clearance)
             ok &= ~hit.reshape(len(idx), -1).any(1)
@@ -236,14 +245,20 @@ class AntipodalGrasp(GraspPlugin):
                 field = SurfaceField(tgt, seed=self.seed)
                 T_tw = se3.inv(np.asarray(T_world_target, float))
                 poses = [T_world_obj] + [np.asarray(T, float) for T in np.asarray(final_poses).reshape(-1, 4, 4)]
-                for T_wo in poses:
+                # at the start, the spheres also sweep the way in (backed off along the approach)
+                path = np.concatenate([c_g] + [c_g - [0.0, 0.0, d] for d in self.approach_path])
+                for k, T_wo in enumerate(poses):
                     sel = np.nonzero(ok)[0]
                     if not len(sel):
                         break
                     T_we = T_wo[None] @ T_obj_ee[idx[sel]]
-                    c = np.einsum("nij,sj->nsi", T_we[:, :3, :3], c_g) + T_we[:, None, :3, 3]
+                    cs = path if k == 0 else c_g
+                    c = np.einsum("nij,sj->nsi", T_we[:, :3, :3], cs) + T_we[:, None, :3, 3]
+                    if k == 0:
+                        ok[sel[(c[..., 2] - self.table_z < np.tile(r, len(cs) // len(c_g))).any(1)]] = False
                     c_t = c @ T_tw[:3, :3].T + T_tw[:3, 3]
-                    hit = field.penetrates(c_t.reshape(-1, 3), np.tile(r, len(sel)), self.clearance)
+                    hit = field.penetrates(c_t.reshape(-1, 3), np.tile(r, len(sel) * (len(cs) // len(c_g))),
+                                           self.clearance)
                     ok[sel[hit.reshape(len(sel), -1).any(1)]] = False
                 stats["target"] = int(ok.sum())
             idx = idx[ok]
