@@ -57,7 +57,8 @@ class Pipeline:
         return registry.load(kind, self.cfg[kind].name, **self.options(kind))
 
     def key(self, node: str, kind: str | None, inputs: list, extra: Any = None) -> str:
-        ident = registry.identity(kind, self.cfg[kind].name) if kind else None
+        # fixed steps have no plugin: the code of the module that computes them goes in instead
+        ident = registry.identity(kind, self.cfg[kind].name) if kind else {"code": registry.code_hash("flows.steps")}
         config = OmegaConf.to_container(self.cfg[kind], resolve=True) if kind else None
         return node_key(node, ident, {"config": config, "extra": extra},
                         [i.key if hasattr(i, "key") else str(i) for i in inputs])
@@ -160,7 +161,7 @@ def _dag(cfg: DictConfig, store: ArtifactStore, nodes: NodeLog) -> dict:
     result = runner.run(
         "evaluate", p.key("evaluate", "robot", [policy, meshes, prompts],
                           {"grasp": OmegaConf.to_container(cfg.grasp), "grasp_id": registry.identity("grasp", cfg.grasp.name),
-                           "eval": eval_cfg, "task": task}),
+                           "eval": eval_cfg, "task": task, "loop": registry.code_hash("plugins.sim.rollout")}),
         lambda: evaluate(p, policy.load()["checkpoint"], meshes.load(), prompts.load(), eval_cfg))
     return {"capture": capture, "prompts": prompts, "tracks": tracks, "meshes": meshes, "demos": demos,
             "filter": verdict, "policy": policy, "evaluate": result}

@@ -1,7 +1,7 @@
 # Place the mug under the coffee machine (the seed's Table 4.1, "place").
 # World frame: table top at z = 0, robot base at the origin, x away from the robot, z up.
 # Target frame: origin at the centre of the target's footprint on the table, z up,
-# x out of its open front (yaw = -pi/2: the front faces -y, towards the camera and the mugs).
+# x out of its open front (yaw = pi: the front faces the robot, so the hand reaches in straight).
 name: place
 prompt: Place the mug under the coffee machine
 grasp:
@@ -16,7 +16,7 @@ target:
   type: coffee_machine
   color: blue
   dims: {base: [0.18, 0.16, 0.015], column: 0.05, height: 0.30, overhang: 0.12, nozzle: 0.24}
-  pose: {xyz: [0.52, 0.22, 0.0], yaw: -1.5707963}   # open front faces -y: the camera and the mugs
+  pose: {xyz: [0.62, 0.18, 0.0], yaw: 3.14159265}   # open front faces the robot (-x)
 scenes:
   # initial poses of the grasped object, sampled uniformly; demo and held-out scenes use disjoint seeds
   region: {x: [0.38, 0.62], y: [-0.28, -0.05], yaw: [-3.14159265, 3.14159265]}

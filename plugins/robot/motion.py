@@ -22,6 +22,15 @@ def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
+MAX_JOINT_SPEED = 0.6  # rad/s: moves are slowed to this on their fastest joint (the arm's torque limits
+#                        and damping cap what position actuators can track)
+
+
+def _paced(duration: float, travel: float, max_speed: float | None) -> float:
+    """``duration``, stretched so that no joint must move faster than ``max_speed`` on average."""
+    return max(duration, travel / max_speed) if max_speed else duration
+
+
 def _dt(handle, dt: float | None) -> float:
     if dt is not None:
         return float(dt)
@@ -51,7 +60,7 @@ def hold(step: Callable[[], None], handle, duration: float, dt: float | None = N
 
 def move_to(step: Callable[[], None], handle, q_goal: np.ndarray, duration: float = 1.0,
             q_start: np.ndarray | None = None, settle_timeout: float = 1.0, tol: float = 2e-3,
-            dt: float | None = None) -> bool:
+            dt: float | None = None, max_speed: float | None = MAX_JOINT_SPEED) -> bool:
     """Min-jerk joint-space move to ``q_goal`` over ``duration`` s, then wait to settle.
 
     Returns whether the arm settled within ``tol`` of ``q_goal`` before ``settle_timeout``.
@@ -59,6 +68,7 @@ def move_to(step: Callable[[], None], handle, q_goal: np.ndarray, duration: floa
     dt = _dt(handle, dt)
     q0 = handle.q() if q_start is None else np.asarray(q_start, float)
     q_goal = np.asarray(q_goal, float)
+    duration = _paced(duration, float(np.abs(q_goal - q0).max()), max_speed)
     n = max(1, int(round(duration / dt)))
     for i in range(1, n + 1):
         handle.command(q0 + min_jerk(i / n) * (q_goal - q0))
@@ -85,10 +95,12 @@ def plan_ee_linear(handle, T_start: np.ndarray, T_goal: np.ndarray, n_waypoints:
 
 
 def follow(step: Callable[[], None], handle, qs: np.ndarray, duration: float, settle_timeout: float = 1.0,
-           tol: float = 2e-3, dt: float | None = None) -> bool:
+           tol: float = 2e-3, dt: float | None = None, max_speed: float | None = MAX_JOINT_SPEED) -> bool:
     """Track joint waypoints ``qs`` (equally spaced in path parameter) with min-jerk timing."""
     dt = _dt(handle, dt)
     qs = np.asarray(qs, float)
+    travel = float(np.abs(np.diff(np.vstack([handle.q(), qs]), axis=0)).sum(axis=0).max())
+    duration = _paced(duration, travel, max_speed)
     n = max(1, int(round(duration / dt)))
     grid = np.linspace(0.0, 1.0, len(qs))
     for i in range(1, n + 1):

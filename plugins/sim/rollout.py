@@ -71,8 +71,34 @@ def plan_open_loop(policy: PolicyRunner, rel0: np.ndarray, done: float, max_step
     return poses
 
 
-def choose_grasp(handle, grasps, T_world_obj, final_world, max_tries: int = 12):
-    """The best grasp whose pre-grasp, grasp and final end-effector poses the arm can reach."""
+def arm_hits_target(world: SimWorld, handle, q: np.ndarray) -> bool:
+    """Whether the arm at ``q`` would touch the target or the table (checked on the robot's own model,
+    as a motion planner would; the gripper spheres of the grasp filter do not cover the forearm)."""
+    import mujoco
+
+    m, d = world.model, world.data
+    saved = d.qpos.copy()
+    d.qpos[handle.qadr] = q
+    mujoco.mj_forward(m, d)
+    robot = set(np.nonzero(np.isin(m.body_rootid, [m.body_rootid[handle.root_body]]))[0])
+    fingers = set(handle.finger_bodies)
+    hit = False
+    for c in d.contact[: d.ncon]:
+        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+        for a, b in ((b1, b2), (b2, b1)):
+            if a in robot and a not in fingers and b not in robot and b != world.body_id("grasp") and c.dist < 0:
+                hit = True
+    d.qpos[:] = saved
+    mujoco.mj_forward(m, d)
+    return hit
+
+
+def choose_grasp(world: SimWorld, handle, grasps, T_world_obj, final_world, max_tries: int = 64,
+                 near_home: float = 1.6):
+    """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches in a
+    configuration near home (a far IK branch means a long, slow swing of the whole arm) without the arm
+    touching the target at the end; failing that, the reachable one nearest home."""
+    fallback = None
     for g in grasps[:max_tries]:
         T_ee = T_world_obj @ g.T_obj_ee
         q_grasp = handle.ik(T_ee, handle.home_q)
@@ -81,10 +107,15 @@ def choose_grasp(handle, grasps, T_world_obj, final_world, max_tries: int = 12):
         q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
         if q_pre is None:
             continue
-        if handle.ik(final_world[-1] @ g.T_obj_ee, q_grasp) is None:
+        q_final = handle.ik(final_world[-1] @ g.T_obj_ee, q_grasp)
+        if q_final is None or any(arm_hits_target(world, handle, q) for q in (q_pre, q_grasp, q_final)):
             continue
-        return g, q_pre, q_grasp
-    return None
+        reach = float(np.abs(q_pre - handle.home_q).max())
+        if reach < near_home:
+            return g, q_pre, q_grasp
+        if fallback is None or reach < fallback[0]:
+            fallback = (reach, (g, q_pre, q_grasp))
+    return fallback[1] if fallback else None
 
 
 def step_towards(rec: Recorder, handle, T_ee: np.ndarray, T_ee_next: np.ndarray) -> bool:
@@ -126,12 +157,12 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
                            final_world, handle.gripper)
     if not grasps:
         return Episode(False, "grasp_failed", 0, {"grasps": 0.0})
-    chosen = choose_grasp(handle, grasps, world.pose("grasp"), final_world)
+    chosen = choose_grasp(world, handle, grasps, world.pose("grasp"), final_world)
     if chosen is None:
         return Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))})
     g, q_pre, q_grasp = chosen
     rec.phase = "approach"
-    motion.move_to(rec.step, handle, q_pre, duration=1.5, settle_timeout=0.5)
+    motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
     T_grasp = world.pose("grasp") @ g.T_obj_ee
     if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
                                  settle_timeout=0.5):
@@ -172,7 +203,7 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
     T_ee = handle.ee_pose()
     motion.move_ee_linear(rec.step, handle, T_ee, T_ee @ se3.trans(z=-PREGRASP), duration=0.8, n_waypoints=5,
                           settle_timeout=0.2)
-    motion.move_to(rec.step, handle, handle.home_q, duration=1.5, settle_timeout=0.3)
+    motion.move_to(rec.step, handle, handle.home_q, duration=1.0, settle_timeout=0.3)
     for _ in range(int(settle_seconds / world.model.opt.timestep)):
         rec.step()
     ok, err = success(task, world)

@@ -1,0 +1,107 @@
+"""``python -m flows.table``: the seed-style success table (task x robot, successes/N).
+
+Runs every task on every robot as one Hydra multirun (so the jobs share a parent MLflow run and each
+task's policy is trained once and reused by the second robot), then writes the table as markdown and a
+plot, with the failures counted by cause.
+
+    python -m flows.table                                  # all tasks in conf/task, panda and ur5, N = 20
+    python -m flows.table --tasks place --robots panda,ur5 --episodes 5
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+from flows.preflight import group_choices
+
+
+def sweep(tasks: list[str], robots: list[str], episodes: int, extra: list[str]) -> None:
+    cmd = [sys.executable, "-m", "flows.train", "-m", f"task={','.join(tasks)}", f"robot={','.join(robots)}",
+           f"eval.episodes={episodes}", *extra]
+    print("running:", " ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True)
+
+
+def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[str]) -> dict:
+    """Latest finished run per (task, robot): successes, episodes, failures by cause."""
+    import mlflow
+
+    mlflow.set_tracking_uri(tracking_uri)
+    exp = mlflow.get_experiment_by_name(experiment)
+    df = mlflow.search_runs([exp.experiment_id], order_by=["attributes.start_time DESC"],
+                            filter_string="metrics.success_rate >= 0")
+    cells = {}
+    for _, r in df.iterrows():
+        key = (r.get("params.task"), r.get("tags.robot"))
+        if key[0] in tasks and key[1] in robots and key not in cells:
+            n = int(float(r["params.eval.episodes"]))
+            causes = {c.split(".", 2)[-1]: int(r[c]) for c in df.columns
+                      if c.startswith("metrics.failures.") and r[c] == r[c]}
+            cells[key] = {"ok": round(float(r["metrics.success_rate"]) * n), "n": n, "causes": causes,
+                          "run": r["run_id"]}
+    return cells
+
+
+def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
+    lines = ["| robot | " + " | ".join(tasks) + " | total |", "|---|" + "---:|" * (len(tasks) + 1)]
+    for robot in robots:
+        row, ok, n = [], 0, 0
+        for t in tasks:
+            c = cells.get((t, robot))
+            row.append(f"{c['ok']}/{c['n']}" if c else "-")
+            if c:
+                ok, n = ok + c["ok"], n + c["n"]
+        lines.append(f"| {robot} | " + " | ".join(row) + f" | {ok}/{n} |")
+    lines.append("\nfailures by cause:")
+    for (t, robot), c in sorted(cells.items()):
+        if c["causes"]:
+            lines.append(f"- {t} / {robot}: " + ", ".join(f"{k} {v}" for k, v in sorted(c["causes"].items())))
+    return "\n".join(lines)
+
+
+def plot(cells: dict, tasks: list[str], robots: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(1.4 * len(tasks) + 2, 3.5))
+    w = 0.8 / len(robots)
+    for i, robot in enumerate(robots):
+        rates = [cells[(t, robot)]["ok"] / cells[(t, robot)]["n"] if (t, robot) in cells else 0 for t in tasks]
+        ax.bar(np.arange(len(tasks)) + i * w, rates, w, label=robot)
+    ax.axhline(0.8, color="gray", ls="--", lw=1)
+    ax.set_xticks(np.arange(len(tasks)) + w * (len(robots) - 1) / 2, tasks)
+    ax.set_ylim(0, 1.05), ax.set_ylabel("success rate"), ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tasks", default=",".join(group_choices("task")))
+    ap.add_argument("--robots", default="panda,ur5")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--out", default="reports")
+    ap.add_argument("--no-run", action="store_true", help="only collect the latest runs from MLflow")
+    ap.add_argument("overrides", nargs="*")
+    a = ap.parse_args(argv)
+    tasks, robots = a.tasks.split(","), a.robots.split(",")
+    if not a.no_run:
+        sweep(tasks, robots, a.episodes, a.overrides)
+    cells = collect("sqlite:///mlflow.db", "marionette", tasks, robots)
+    out = Path(a.out)
+    out.mkdir(exist_ok=True)
+    text = markdown(cells, tasks, robots)
+    (out / "success_table.md").write_text(text + "\n")
+    plot(cells, tasks, robots, out / "success_table.png")
+    print(text)
+    print(f"\nwritten: {out / 'success_table.md'}, {out / 'success_table.png'}")
+
+
+if __name__ == "__main__":
+    main()
