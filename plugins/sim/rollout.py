@@ -93,8 +93,20 @@ def arm_hits_target(world: SimWorld, handle, q: np.ndarray) -> bool:
     return hit
 
 
+def reachable_along(handle, q0: np.ndarray, poses, max_jump: float = 1.0) -> np.ndarray | None:
+    """IK chained through end-effector ``poses`` from ``q0``; the last solution, or None when a pose is
+    out of reach or needs a jump to another IK branch (a flip of the wrist mid-task)."""
+    q = q0
+    for T in poses:
+        q_next = handle.ik(T, q)
+        if q_next is None or np.abs(q_next - q).max() > max_jump:
+            return None
+        q = q_next
+    return q
+
+
 def choose_grasp(world: SimWorld, handle, grasps, T_world_obj, final_world, max_tries: int = 64,
-                 near_home: float = 1.6):
+                 near_home: float = 1.6, path_world=None):
     """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches in a
     configuration near home (a far IK branch means a long, slow swing of the whole arm) without the arm
     touching the target at the end; failing that, the reachable one nearest home."""
@@ -107,7 +119,8 @@ def choose_grasp(world: SimWorld, handle, grasps, T_world_obj, final_world, max_
         q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
         if q_pre is None:
             continue
-        q_final = handle.ik(final_world[-1] @ g.T_obj_ee, q_grasp)
+        path = path_world if path_world is not None else final_world
+        q_final = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path])
         if q_final is None or any(arm_hits_target(world, handle, q) for q in (q_pre, q_grasp, q_final)):
             continue
         reach = float(np.abs(q_pre - handle.home_q).max())
@@ -157,7 +170,8 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
                            final_world, handle.gripper)
     if not grasps:
         return Episode(False, "grasp_failed", 0, {"grasps": 0.0})
-    chosen = choose_grasp(world, handle, grasps, world.pose("grasp"), final_world)
+    path_world = np.stack([T_world_target @ T for T in plan])
+    chosen = choose_grasp(world, handle, grasps, world.pose("grasp"), final_world, path_world=path_world)
     if chosen is None:
         return Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))})
     g, q_pre, q_grasp = chosen
