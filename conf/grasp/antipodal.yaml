@@ -1,6 +1,6 @@
 # Antipodal point pairs on the object's mesh, filtered by the gripper's collision spheres
 name: antipodal
-n_samples: 400          # surface points (each casts one ray along -normal)
+n_samples: 1000         # surface points (each casts one ray along -normal)
 friction_cone_deg: 20   # half-angle: both normals within this of the closing axis
 approach_angles: 8      # approach directions sampled around the closing axis
 seed: 0

@@ -19,7 +19,7 @@ target:
   pose: {xyz: [0.62, 0.18, 0.0], yaw: 3.14159265}   # open front faces the robot (-x)
 scenes:
   # initial poses of the grasped object, sampled uniformly; demo and held-out scenes use disjoint seeds
-  region: {x: [0.38, 0.62], y: [-0.28, -0.05], yaw: [-3.14159265, 3.14159265]}
+  region: {x: [0.38, 0.62], y: [-0.30, -0.10], yaw: [-3.14159265, 3.14159265]}
   min_clearance: 0.08        # metres between the objects' footprints
   demo_seed: 0
   eval_seed: 1000

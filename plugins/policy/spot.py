@@ -213,7 +213,7 @@ class SpotPolicy(PolicyPlugin):
         aug_trans: float = 0.001,
         seed: int = 0,
         device: str = "cpu",
-        num_threads: int = 0,
+        num_threads: int = 1,
         progress_bar: bool = True,
     ):
         cfg = dict(

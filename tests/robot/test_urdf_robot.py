@@ -144,4 +144,4 @@ def test_entry_points_load_from_yaml():
     assert type(robot).__name__ == "UrdfRobot"
     gcfg = yaml.safe_load((CONF / "grasp" / "antipodal.yaml").read_text())
     grasp = registry.load("grasp", gcfg["name"], **{k: v for k, v in gcfg.items() if k != "name"})
-    assert type(grasp).__name__ == "AntipodalGrasp" and grasp.n_samples == 400
+    assert type(grasp).__name__ == "AntipodalGrasp" and grasp.n_samples == gcfg["n_samples"]
