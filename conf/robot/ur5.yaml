@@ -4,7 +4,7 @@ label: ur5
 description: example-robot-data/robots/ur_description/urdf/ur5_robot.urdf
 ee_frame: tool0           # flange frame, z out of the flange
 # grasp frame in tool0: the added palm (4 cm) and fingers (5 cm) put the pads' centre 6.5 cm out
-grasp_offset: {xyz: [0.0, 0.0, 0.065], rpy: [0.0, 0.0, 0.0]}
+grasp_offset: {xyz: [0.0, 0.0, 0.08], rpy: [0.0, 0.0, 0.0]}
 base: {xyz: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
 arm_joints: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
 home: [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
@@ -18,7 +18,8 @@ ik: {restarts: 8, iters: 150, damping: 1.0e-4, pos_tol: 0.005, rot_tol_deg: 3.0,
 gripper:
   add:                    # build a parallel-jaw gripper from boxes on ee_frame (the URDF has none)
     palm: [0.03, 0.06, 0.02]      # half sizes (m), centred on the approach axis behind the fingers
-    finger: [0.009, 0.006, 0.025] # half sizes of each finger box; the pads' centre is the grasp origin
+    finger: [0.009, 0.006, 0.04]  # half sizes of each finger box; the pads' centre is the grasp origin
+    #                               (8 cm fingers: the palm stays clear of a 6.4 cm mug held across its middle)
     mass: 0.4
   open: 0.04              # per finger joint (m): half of the opening
   closed: 0.0
@@ -31,12 +32,14 @@ gripper:
   condim: 4
   max_opening: 0.08
   min_width: 0.005
-  spheres:
-    - [0.0, 0.046, 0.0, 0.012]
-    - [0.0, -0.046, 0.0, 0.012]
-    - [0.0, 0.046, -0.02, 0.012]
-    - [0.0, -0.046, -0.02, 0.012]
-    - [0.0, 0.04, -0.045, 0.035]
-    - [0.0, 0.0, -0.045, 0.035]
-    - [0.0, -0.04, -0.045, 0.035]
-    - [0.0, 0.0, -0.11, 0.05]
+  spheres:                # [x, y, z, r] in the grasp frame, gripper fully open
+    - [0.0, 0.050, 0.03, 0.010]     # finger tips
+    - [0.0, -0.050, 0.03, 0.010]
+    - [0.0, 0.050, 0.0, 0.010]      # pads: inner faces at the 8 cm opening
+    - [0.0, -0.050, 0.0, 0.010]
+    - [0.0, 0.050, -0.025, 0.010]
+    - [0.0, -0.050, -0.025, 0.010]
+    - [0.0, 0.04, -0.065, 0.025]    # palm
+    - [0.0, 0.0, -0.065, 0.025]
+    - [0.0, -0.04, -0.065, 0.025]
+    - [0.0, 0.0, -0.13, 0.05]       # wrist
