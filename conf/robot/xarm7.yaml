@@ -7,10 +7,14 @@ ee_frame: link7           # flange frame (= link_eef), z out of the flange
 grasp_offset: {xyz: [0.0, 0.0, 0.08], rpy: [0.0, 0.0, 0.0]}
 base: {xyz: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
 arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6, joint7]
-home: [0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0]
+home: [0.0, -0.52, 0.0, 1.17, 0.0, 1.69, 0.0]   # grasp 0.31 m out, 0.49 m up, pointing down (as the panda home)
 arm:
-  kp: [4000, 4000, 3500, 3500, 2000, 2000, 2000]
-  damping: [70, 110, 85, 85, 12, 12, 10]
+  kp: [4000, 4000, 3500, 3500, 2000, 2000, 2000]   # position actuators (N m / rad)
+  # The URDF's effort limits (50/30/20 N m) become MuJoCo joint actuator force limits: joint damping
+  # of ~100 N m s / rad would cap joint speed at 50/100 = 0.5 rad/s, so the damping (~0.7 of critical
+  # at home and over the table) sits in the actuators (kv, inside the force limit) and the joints keep little.
+  kv: [100, 110, 70, 65, 16, 16, 14]
+  damping: [2.0, 2.0, 2.0, 2.0, 0.5, 0.5, 0.5]
   armature: [0.1, 0.1, 0.1, 0.1, 0.05, 0.05, 0.05]
   gravcomp: true
   self_collision: false
