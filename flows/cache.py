@@ -18,7 +18,6 @@ from typing import Any, Callable
 import joblib
 from prefect import task
 
-from registry.artifacts import Video
 
 
 def node_key(node: str, identity: dict | None, config: Any, inputs: list[str]) -> str:
@@ -179,8 +178,3 @@ class Runner:
 
     def run(self, node: str, key: str, compute: Callable[[], Any], **kw) -> Ref:
         return self.result(self.submit(node, key, compute, **kw))
-
-
-def strip_frames(video: Video) -> Video:
-    """A video without pixels, for steps that need only its metadata."""
-    return Video(frames=video.frames[:0], fps=video.fps, scene=video.scene, truth=video.truth)

@@ -149,8 +149,7 @@ def _dag(cfg: DictConfig, store: ArtifactStore, nodes: NodeLog) -> dict:
                  for i, t in enumerate(tracks)])
     verdict = runner.run(
         "filter", p.key("filter", "filter", [demos] + tracks, p.scene_task),
-        lambda: p.plugin("filter").judge(demos.load(), [t.load() for t in tracks], task),
-        measure=None)
+        lambda: p.plugin("filter").judge(demos.load(), [t.load() for t in tracks], task))
     policy_key = p.key("policy", "policy", [demos, verdict])
     ckpt_path = str(store.file("policy", policy_key, ".pt"))
     policy = runner.run(

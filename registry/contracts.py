@@ -23,7 +23,6 @@ from registry.artifacts import (
     Mesh,
     PoseTrack,
     Prompts,
-    StereoPair,
     Video,
 )
 
@@ -193,4 +192,4 @@ KINDS: dict[str, type[Plugin]] = {
     "robot": RobotPlugin,
 }
 
-__all__ = ["KINDS", "Plugin", "PolicyRunner", "RobotHandle", "StereoPair"] + [c.__name__ for c in KINDS.values()]
+__all__ = ["KINDS", "Plugin", "PolicyRunner", "RobotHandle"] + [c.__name__ for c in KINDS.values()]
