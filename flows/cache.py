@@ -119,9 +119,13 @@ class Ref:
     key: str
     store: ArtifactStore
     record: dict = field(default_factory=dict)
+    _obj: Any = field(default=None, repr=False, compare=False)
 
     def load(self) -> Any:
-        return self.store.get(self.node, self.key)
+        """The artifact, read once (the capture and the prompts are read by every per-scene node)."""
+        if self._obj is None:
+            self._obj = self.store.get(self.node, self.key)
+        return self._obj
 
     @property
     def metrics(self) -> dict:
