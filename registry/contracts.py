@@ -161,6 +161,10 @@ class RobotHandle(ABC):
         """Current ``T_world_ee`` (from the simulator state)."""
 
     @abstractmethod
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """``T_world_ee`` of arm joint positions ``q`` (kinematics only, the simulation untouched)."""
+
+    @abstractmethod
     def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None) -> np.ndarray | None:
         """Joint positions reaching ``T_world_ee`` within tolerance, or None when unreachable."""
 

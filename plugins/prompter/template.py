@@ -34,6 +34,8 @@ _FINAL = {
     "hang": "is lowered so that its hook passes over the {target} and it hangs freely, in one smooth motion",
     "pour": "holds its elevated position above the {target} and performs a single smooth tilt about one axis to pour",
 }
+# a substance named as the thing to move stands for the vessel that holds it ("Pour water into the teacup")
+_VESSELS = {"water": "pitcher", "milk": "pitcher", "juice": "pitcher", "tea": "teapot", "coffee": "coffee pot"}
 _DEFAULT_FINAL = "completes the task {prep} the {target} in a single smooth motion"
 
 
@@ -128,7 +130,7 @@ class TemplatePrompter(PrompterPlugin):
         if gc is None or tc is None:
             raise PromptError(f"prompter: cannot tell the colours of the objects in '{base_prompt}' "
                               "from the images (is the grasped object moved between them?)")
-        grasp = f"{gc} {self.grasp_type or parts['grasp']}"
+        grasp = f"{gc} {self.grasp_type or _VESSELS.get(parts['grasp'], parts['grasp'])}"
         target = f"{tc} {self.target_type or parts['target']}"
         extended = extend(grasp, target, parts["verb"], parts["prep"], self.strings)
         g, t = extract_entities(extended)

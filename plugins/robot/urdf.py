@@ -490,7 +490,9 @@ def _add_parallel_jaw(child, ee_frame: str, T_ee_grasp: np.ndarray, names: list[
 
     ``g["add"]``: ``palm: [sx, sy, sz]`` (half sizes, box centred on the grasp z axis, its far face
     ``finger_length`` behind the grasp origin), ``finger: [sx, sy, sz]`` half sizes of each finger box,
-    ``mass`` of palm and fingers. Fingers slide along the grasp y axis; joint value = half opening.
+    ``mass`` of palm and fingers, ``tip``: how far the fingertips reach beyond the grasp origin (default
+    ``finger`` z: the pads' centre is the origin; small values pinch thin objects lying on a table).
+    Fingers slide along the grasp y axis; joint value = half opening.
     """
     import mujoco
 
@@ -500,8 +502,9 @@ def _add_parallel_jaw(child, ee_frame: str, T_ee_grasp: np.ndarray, names: list[
     fx, fy, fz = add.get("finger", [0.01, 0.006, 0.025])
     px, py, pz = add.get("palm", [0.03, 0.06, 0.02])
     mass = float(add.get("mass", 0.3))
-    # palm box: centred on the approach axis, its front face at the fingers' back end (z_grasp = -fz)
-    palm_c = T_ee_grasp @ np.array([0.0, 0.0, -fz - pz, 1.0])
+    tip = float(add.get("tip", fz))
+    # palm box: centred on the approach axis, its front face at the fingers' back end (z_grasp = tip - 2 fz)
+    palm_c = T_ee_grasp @ np.array([0.0, 0.0, tip - 2 * fz - pz, 1.0])
     palm = ee.add_body()
     palm.name = "gripper_palm"
     palm.pos, palm.quat = palm_c[:3], se3.T_to_mj(T_ee_grasp)[1]

@@ -154,10 +154,143 @@ def _build_box(dims: dict) -> list[Part]:
     return [Part("box", (sx / 2, sy / 2, sz / 2), (0.0, 0.0, sz / 2))]
 
 
+def _build_book(dims: dict) -> list[Part]:
+    """A closed book standing upright: dims size [depth x (the slide direction), thickness y, height z]."""
+    sx, sy, sz = (float(v) for v in dims.get("size", (0.12, 0.035, 0.16)))
+    return [Part("box", (sx / 2, sy / 2, sz / 2), (0.0, 0.0, sz / 2))]
+
+
+def _build_shelf(dims: dict) -> list[Part]:
+    """A book shelf open at the front (+x) and the top: a back board at -x and vertical dividers, standing
+    on the table, with ``slots`` slots side by side along y; the middle slot is centred on the origin.
+
+    dims: depth (along x), height (of the dividers), slot (clear width of a slot), board (thickness),
+    slots (count, odd), back (height of the back board, default the dividers')."""
+    depth = float(dims.get("depth", 0.16))
+    h = float(dims.get("height", 0.11))
+    slot = float(dims.get("slot", 0.06))
+    t = float(dims.get("board", 0.012))
+    n = int(dims.get("slots", 3))
+    back_h = float(dims.get("back", h))
+    pitch = slot + t
+    ys = (np.arange(n + 1) - n / 2) * pitch  # divider centres; slot k lies between ys[k] and ys[k + 1]
+    parts = [Part("box", (t / 2, depth / 2, h / 2), (0.0, float(y), h / 2), _rz(np.pi / 2)) for y in ys]
+    width = float(ys[-1] - ys[0]) + t
+    parts.append(Part("box", (t / 2, width / 2, back_h / 2), (-depth / 2 - t / 2, 0.0, back_h / 2)))
+    return parts
+
+
+def _ry(a: float) -> np.ndarray:
+    return Rotation.from_euler("y", a).as_matrix()
+
+
+def _build_bowl(dims: dict) -> list[Part]:
+    """An open bowl: a ring of wall boxes flaring outwards from a bottom disc.
+
+    dims: radius (outer, at the rim), bottom (outer radius at the base), height, wall, segments."""
+    rt = float(dims.get("radius", 0.07))
+    rb = float(dims.get("bottom", 0.05))
+    h = float(dims.get("height", 0.05))
+    w = float(dims.get("wall", 0.006))
+    n = int(dims.get("segments", 16))
+    flare = float(np.arctan2(rt - rb, h))  # wall tilt from the vertical
+    slant = float(np.hypot(rt - rb, h))
+    parts: list[Part] = []
+    rmid = (rt + rb) / 2 - w / 2 * np.cos(flare)
+    half_t = rt * np.tan(np.pi / n)
+    for i in range(n):
+        a = (i + 0.5) * 2 * np.pi / n
+        R = _rz(a) @ _ry(flare)  # box x = radial; tilt its top outwards
+        z = h / 2 + w / 2 * np.sin(flare)  # the box's lower inner edge on the table, not below it
+        parts.append(Part("box", (w / 2, half_t, slant / 2), (rmid * np.cos(a), rmid * np.sin(a), z), R))
+    parts.append(Part("cylinder", (rb - w * 0.9, w / 2), (0.0, 0.0, w / 2)))
+    return parts
+
+
+def _bar(p0, p1, width: float, thick: float) -> Part:
+    """A straight bar of square-ish section from p0 to p1 (both in the x-y plane at z = thick / 2)."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    d = p1 - p0
+    L = float(np.hypot(*d))
+    c = (p0 + p1) / 2
+    return Part("box", ((L + width) / 2, width / 2, thick / 2), (float(c[0]), float(c[1]), thick / 2),
+                _rz(float(np.arctan2(d[1], d[0]))))
+
+
+def _hanger_outline(dims: dict) -> dict:
+    """The hanger's outline in its own plane (before centring): bar end points and the hook seat."""
+    span = float(dims.get("span", 0.22))
+    body = float(dims.get("body", 0.08))  # bottom bar to the shoulders' apex
+    neck = float(dims.get("neck", 0.035))
+    gap = float(dims.get("hook_gap", 0.04))  # clear width inside the hook
+    drop = float(dims.get("hook_drop", 0.035))  # how far the hook's tip hangs below its top bar
+    w = float(dims.get("bar", 0.012))
+    c = gap / 2 + w / 2  # the hook's two legs at x = +c (neck) and x = -c (tip): seat centred at x = 0
+    top = body + neck
+    bars = [((-span / 2, 0.0), (span / 2, 0.0)),  # bottom bar
+            ((-span / 2, 0.0), (0.0, body)), ((span / 2, 0.0), (0.0, body)),  # shoulders
+            ((0.0, body), (c, body)), ((c, body), (c, top)),  # neck
+            ((c, top), (-c, top)), ((-c, top), (-c, top - drop))]  # hook
+    return {"bars": bars, "seat": (0.0, top - w / 2), "width": w}
+
+
+def _hanger_centre(dims: dict) -> np.ndarray:
+    """Offset that puts the hanger's footprint centre on the origin."""
+    o = _hanger_outline(dims)
+    pts = np.array([p for bar in o["bars"] for p in bar])
+    return (pts.min(axis=0) + pts.max(axis=0)) / 2
+
+
+def _build_hanger(dims: dict) -> list[Part]:
+    """A clothes hanger lying flat: bottom bar along x, shoulders, neck and an open hook along +y (its
+    opening towards -y), all bars ``bar`` wide in the plane and ``thick`` thick (a wooden hanger).
+
+    dims: span, body, neck, hook_gap, hook_drop, bar, thick."""
+    o = _hanger_outline(dims)
+    thick = float(dims.get("thick", 0.02))
+    off = _hanger_centre(dims)
+    return [_bar(np.asarray(a) - off, np.asarray(b) - off, o["width"], thick) for a, b in o["bars"]]
+
+
+def hook_seat(obj: dict, clearance: float = 0.0) -> np.ndarray:
+    """Where a bar of half thickness ``clearance`` lies inside the hook, touching its top bar (object
+    frame; for writing a hang task's goal)."""
+    dims = dict(obj.get("dims") or {})
+    o = _hanger_outline(dims)
+    x, y = np.asarray(o["seat"]) - _hanger_centre(dims)
+    return np.array([x, y - clearance, float(dims.get("thick", 0.02)) / 2])
+
+
+def _build_rack(dims: dict) -> list[Part]:
+    """A rack with one post at the back (-x) and a rail cantilevered along +x at ``height``, open at its
+    front end, so a hook threads onto it; a base plate under the post.
+
+    dims: height (rail centre), rail (length beyond the post), bar (rail thickness), post (width),
+    base [x, y, z] full sizes."""
+    H = float(dims.get("height", 0.30))
+    L = float(dims.get("rail", 0.20))
+    b = float(dims.get("bar", 0.012))
+    pw = float(dims.get("post", 0.025))
+    bx, by, bz = (float(v) for v in dims.get("base", (0.12, 0.16, 0.012)))
+    x_post = -L / 2  # the rail runs from the post to x = +L / 2
+    return [
+        Part("box", (bx / 2, by / 2, bz / 2), (x_post, 0.0, bz / 2)),
+        Part("box", (pw / 2, pw / 2, (H + b / 2 - bz) / 2), (x_post - pw / 2, 0.0, bz + (H + b / 2 - bz) / 2)),
+        Part("box", (L / 2, b / 2, b / 2), (0.0, 0.0, H)),
+    ]
+
+
 BUILDERS: dict[str, Callable[[dict], list[Part]]] = {
     "mug": _build_mug,
+    "teacup": _build_mug,
+    "pitcher": _build_mug,  # a tall mug: the handle on +x, it pours over its -x lip
     "coffee_machine": _build_coffee_machine,
     "box": _build_box,
+    "book": _build_book,
+    "shelf": _build_shelf,
+    "bowl": _build_bowl,
+    "hanger": _build_hanger,
+    "rack": _build_rack,
 }
 
 
@@ -168,7 +301,31 @@ def _mug_anchors(dims: dict, n: int) -> np.ndarray:
     return np.stack([r * np.cos(a), r * np.sin(a), np.full(n, h)], axis=1)
 
 
-ANCHORS: dict[str, Callable[[dict, int], np.ndarray]] = {"mug": _mug_anchors}
+ANCHORS: dict[str, Callable[[dict, int], np.ndarray]] = {"mug": _mug_anchors, "teacup": _mug_anchors,
+                                                         "pitcher": _mug_anchors}
+
+
+def _vessel_inside(dims: dict, p: np.ndarray, kind: str) -> np.ndarray:
+    """Points (N x 3, object frame) inside an open vessel's cavity (below the rim, within the walls)."""
+    w = float(dims.get("wall", 0.006))
+    h = float(dims.get("height", 0.09 if kind != "bowl" else 0.05))
+    rt = float(dims.get("radius", 0.032 if kind != "bowl" else 0.07))
+    rb = float(dims.get("bottom", rt)) if kind == "bowl" else rt
+    r_in = rb + (rt - rb) * np.clip(p[:, 2] / h, 0.0, 1.0) - w
+    return (np.hypot(p[:, 0], p[:, 1]) < r_in) & (p[:, 2] > 0.0) & (p[:, 2] < h)
+
+
+# open vessels: which points lie in the cavity (the pour task counts its water particles with this)
+INSIDE: dict[str, Callable[[dict, np.ndarray], np.ndarray]] = {
+    k: (lambda d, p, k=k: _vessel_inside(d, p, k)) for k in ("mug", "teacup", "pitcher", "bowl")}
+
+
+def inside(obj: dict, points: np.ndarray) -> np.ndarray:
+    """Which points (N x 3, in the object frame) lie inside the object's cavity (vessels only)."""
+    kind = obj["type"]
+    if kind not in INSIDE:
+        raise ValueError(f"object type '{kind}' has no cavity; vessels: {', '.join(INSIDE)}")
+    return INSIDE[kind](dict(obj.get("dims") or {}), np.atleast_2d(np.asarray(points, float)))
 
 
 # ----------------------------------------------------------------------------------------- public

@@ -10,8 +10,11 @@ Timing of one video (``n_frames`` at ``fps``; 81 at 16 fps = 5 s)::
   arch (a parabola in the path parameter) with its peak near the middle, clearance >= max(1.5 x object height, 0.25 m) above the table; a minimum-jerk
   time law, so the object starts and stops smoothly and never reverses; yaw turns from the start to
   the goal about one axis (slerp) over the transport.
-* final action ``set_down``: from ``via`` to ``goal`` (both in the target frame): xy first (done at
-  75 %), z eases down to the goal with zero end velocity (a gentle set-down).
+* final action, from ``via`` to ``goal`` (both in the target frame), by ``final_action.type``:
+  ``set_down``: xy first (done at 75 %), z eases down to the goal with zero end velocity (a gentle
+  set-down; ``via`` above the goal); ``slide_in``: one straight line at the goal's orientation (``via`` in
+  front of a slot or a rail's end); ``tilt``: a rotation by ``angle_deg`` about one ``axis`` through
+  ``pivot`` (both in the object frame), ending at the goal; ``via`` is the goal tilted back.
 
 Failures (``inject_failure``) are labelled in ``info``: jump, stops_short, wrong_final_pose,
 target_drift, morph.
@@ -51,8 +54,8 @@ def puppet_path(T_world_start: np.ndarray, T_world_target: np.ndarray, task: dic
     fa = task.get("final_action") or {"type": "set_down", "via": task["goal"]["xyz"]}
     G_t = goal_pose(task)
     T_world_goal = T_world_target @ G_t
-    via_t = G_t.copy()
-    via_t[:3, 3] = np.asarray(fa.get("via", G_t[:3, 3]), dtype=float)
+    via_t = via_pose(task)
+    final = final_motion(task)
     T_world_via = T_world_target @ via_t
 
     # timing, varied per demo
@@ -91,13 +94,7 @@ def puppet_path(T_world_start: np.ndarray, T_world_target: np.ndarray, task: dic
             z = (1 - s) * p0[2] + s * p1[2] + arch * 4 * s * (1 - s)
             poses[k] = se3.make(slerp([s])[0], [xy[0], xy[1], z])
         elif t <= t_end:
-            u = (t - t_via) / (t_end - t_via)
-            sx, sz = float(min_jerk(u / 0.75)), float(min_jerk(u))
-            a, b = via_t[:3, 3], G_t[:3, 3]
-            p_t = np.array([a[0] + sx * (b[0] - a[0]), a[1] + sx * (b[1] - a[1]), a[2] + sz * (b[2] - a[2])])
-            Tt = se3.interpolate(via_t, G_t, sz)
-            Tt[:3, 3] = p_t
-            poses[k] = T_world_target @ Tt
+            poses[k] = T_world_target @ final((t - t_via) / (t_end - t_via))
         else:
             poses[k] = T_world_goal
     info = {
@@ -110,6 +107,52 @@ def puppet_path(T_world_start: np.ndarray, T_world_target: np.ndarray, task: dic
         "final_action": fa.get("type", "set_down"),
     }
     return poses, info
+
+
+def _tilt(fa: dict, s: float) -> np.ndarray:
+    """The object-frame rotation by ``s`` x ``angle_deg`` about ``axis`` through ``pivot``."""
+    axis = np.asarray(fa.get("axis", (0.0, 1.0, 0.0)), dtype=float)
+    pivot = np.asarray(fa.get("pivot", (0.0, 0.0, 0.0)), dtype=float)
+    R = Rotation.from_rotvec(axis / np.linalg.norm(axis) * np.deg2rad(float(fa["angle_deg"])) * s)
+    return se3.trans(*pivot) @ se3.make(R, np.zeros(3)) @ se3.trans(*(-pivot))
+
+
+def via_pose(task: dict) -> np.ndarray:
+    """``T_target_grasp`` where the transport ends and the final action begins."""
+    fa = task.get("final_action") or {}
+    G_t = goal_pose(task)
+    if fa.get("type") == "tilt":
+        return G_t @ _tilt(fa, -1.0)
+    via_t = G_t.copy()
+    via_t[:3, 3] = np.asarray(fa.get("via", G_t[:3, 3]), dtype=float)
+    return via_t
+
+
+def final_motion(task: dict):
+    """``u -> T_target_grasp`` (u in [0, 1]) of the task's final action, from the via to the goal pose."""
+    fa = task.get("final_action") or {}
+    kind = fa.get("type", "set_down")
+    G_t, via_t = goal_pose(task), via_pose(task)
+    if kind == "set_down":
+        def f(u):
+            sx, sz = float(min_jerk(u / 0.75)), float(min_jerk(u))
+            a, b = via_t[:3, 3], G_t[:3, 3]
+            Tt = se3.interpolate(via_t, G_t, sz)
+            Tt[:3, 3] = [a[0] + sx * (b[0] - a[0]), a[1] + sx * (b[1] - a[1]), a[2] + sz * (b[2] - a[2])]
+            return Tt
+    elif kind == "slide_in":
+        def f(u):
+            return se3.interpolate(via_t, G_t, float(min_jerk(u)))
+    elif kind == "tilt":
+        def f(u):
+            return via_t @ _tilt(fa, float(min_jerk(u)))
+    else:
+        raise ValueError(f"unknown final action '{kind}' in task '{task.get('name')}'; "
+                         f"known: {', '.join(FINAL_ACTIONS)}")
+    return f
+
+
+FINAL_ACTIONS = ("set_down", "slide_in", "tilt")
 
 
 def _arc_fraction(poses: np.ndarray) -> np.ndarray:

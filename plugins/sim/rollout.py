@@ -93,15 +93,22 @@ def arm_hits_target(world: SimWorld, handle, q: np.ndarray) -> bool:
     return hit
 
 
-def reachable_along(handle, q0: np.ndarray, poses, max_jump: float = 1.0) -> np.ndarray | None:
-    """IK chained through end-effector ``poses`` from ``q0``; the last solution, or None when a pose is
-    out of reach or needs a jump to another IK branch (a flip of the wrist mid-task)."""
+def reachable_along(handle, q0: np.ndarray, poses, max_jump: float = 1.0, step_m: float = 0.03,
+                    step_rad: float = 0.25) -> np.ndarray | None:
+    """IK chained through end-effector ``poses`` from ``q0`` (long steps subdivided, as the hand moves
+    along them); the last solution, or None when a pose is out of reach or needs a jump to another IK
+    branch (a flip of the wrist mid-task)."""
     q = q0
+    T_prev = handle.fk(q0)
     for T in poses:
-        q_next = handle.ik(T, q)
-        if q_next is None or np.abs(q_next - q).max() > max_jump:
-            return None
-        q = q_next
+        dt, dr = se3.distance(T_prev, T)
+        n = int(np.ceil(max(dt / step_m, dr / step_rad, 1.0)))
+        for Tk in (se3.interpolate(T_prev, T, (k + 1) / n) for k in range(n)):
+            q_next = handle.ik(Tk, q)
+            if q_next is None or np.abs(q_next - q).max() > max_jump:
+                return None
+            q = q_next
+        T_prev = T
     return q
 
 
@@ -159,6 +166,7 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
     mujoco.mj_resetData(world.model, world.data)
     handle.reset()
     world.set_pose("grasp", T_world_start)
+    world.fill_particles()
     world.settle(0.3)
 
     # -- approach and grasp --------------------------------------------------------------------------
@@ -209,6 +217,8 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
 
     # -- retract and reset ---------------------------------------------------------------------------
     rec.phase = "retract"
+    for _ in range(int(float(task.get("dwell", 0.0)) / world.model.opt.timestep)):  # let the water run out
+        rec.step()
     if task.get("release", "open") == "return":  # carry the object back to where it started
         T_up = se3.trans(z=0.15) @ handle.ee_pose()
         motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_up, duration=1.0)
@@ -228,7 +238,7 @@ def evaluate(task: dict, robot: RobotPlugin, policy: PolicyRunner, grasp: GraspP
              prompts: Prompts, episodes: int = 20, seed: int = 0, record_video: bool = True,
              max_steps: int = 40, progress_done: float = 0.95, settle_seconds: float = 1.0) -> EvalResult:
     """``episodes`` episodes from held-out initial scenes (never among the demo scenes)."""
-    world = SimWorld(task, robot=robot)
+    world = SimWorld(task, robot=robot, particles=True)
     handle = robot.bind(world.model, world.data)
     starts = sample_scenes(task, episodes + seed, held_out=True)[seed:]
     results, video = [], None

@@ -91,8 +91,11 @@ class SimWorld:
     """
 
     def __init__(self, task: dict, robot=None, T_world_base: np.ndarray = np.eye(4), height: int = 480,
-                 width: int = 640):
+                 width: int = 640, particles: bool = False):
         self.task = task
+        # the pour task's water: free spheres, built for evaluation only (the generated videos show the
+        # vessel's motion; what it carries decides success, not what the policy learns)
+        self.n_particles = int((task.get("particles") or {}).get("count", 0)) if particles else 0
         self.height, self.width = int(height), int(width)
         self._names = {"grasp": "grasp", "target": "target",
                        task["grasp"]["name"]: "grasp", task["target"]["name"]: "target"}
@@ -112,6 +115,8 @@ class SimWorld:
         self._qadr = int(m.jnt_qposadr[jid])
         self._vadr = int(m.jnt_dofadr[jid])
         self._mocap = int(m.body_mocapid[self._bid["target"]])
+        self._particle_qadr = [int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"particle{i}")])
+                               for i in range(self.n_particles)]
         self._renderer: mujoco.Renderer | None = None
         mujoco.mj_forward(m, self.data)
 
@@ -181,10 +186,55 @@ class SimWorld:
         self._add_object(gb, g, "grasp", mass=float(g.get("mass", 0.15)), condim=int(g.get("condim", 4)),
                          friction=float(g.get("friction", 1.0)))
 
+        self._add_particles(wb)
         for name, T in (("zed", self.T_world_cam), ("zed_right", self.T_world_cam @ se3.trans(0.12))):
             p, q = se3.T_to_mj(self._mj_cam(T))
             wb.add_camera(name=name, pos=p, quat=q, fovy=self.fovy)
         return spec
+
+    def _add_particles(self, wb) -> None:
+        cfg = self.task.get("particles") or {}
+        r = float(cfg.get("radius", 0.007))
+        for i in range(self.n_particles):
+            b = wb.add_body(name=f"particle{i}", pos=[0.0, 0.0, -1.0 - 0.1 * i])
+            b.add_freejoint(name=f"particle{i}")
+            b.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], mass=float(cfg.get("mass", 0.002)),
+                       rgba=objects.rgba(cfg.get("color", "white")), friction=[float(cfg.get("friction", 0.3)),
+                                                                                0.005, 0.0001], condim=3)
+
+    def fill_particles(self) -> None:
+        """Put the particles at rest in the grasped vessel's cavity, in layers from its bottom up."""
+        if not self.n_particles:
+            return
+        cfg = self.task.get("particles") or {}
+        r = float(cfg.get("radius", 0.007))
+        dims = self.task["grasp"].get("dims") or {}
+        r_in = float(dims.get("radius", 0.03)) - float(dims.get("wall", 0.006))
+        rr = max(r_in - 1.1 * r, 0.0)
+        ring = max(1, min(6, int(2 * np.pi * rr / (2.2 * r))))  # particles per layer, touching the wall
+        pts = []
+        for i in range(self.n_particles):
+            layer, k = divmod(i, ring)
+            a = 2 * np.pi * k / ring + 0.5 * layer
+            pts.append([rr * np.cos(a), rr * np.sin(a), float(dims.get("wall", 0.006)) + r * (1.2 + 2.2 * layer)])
+        T = self.pose("grasp")
+        for qa, p in zip(self._particle_qadr, pts):
+            self.data.qpos[qa:qa + 3] = T[:3, :3] @ np.asarray(p) + T[:3, 3]
+            self.data.qpos[qa + 3:qa + 7] = [1.0, 0.0, 0.0, 0.0]
+        self.data.qvel[self._particle_dofs()] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def _particle_dofs(self) -> list[int]:
+        m = self.model
+        out = []
+        for i in range(self.n_particles):
+            adr = int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"particle{i}")])
+            out.extend(range(adr, adr + 6))
+        return out
+
+    def particle_positions(self) -> np.ndarray:
+        """World positions (N x 3) of the particles."""
+        return np.array([self.data.qpos[qa:qa + 3] for qa in self._particle_qadr]).reshape(-1, 3)
 
     @staticmethod
     def _mj_cam(T_world_cv: np.ndarray) -> np.ndarray:
@@ -379,10 +429,12 @@ def sample_scenes(task: dict, n: int, held_out: bool = False) -> list[np.ndarray
 def success(task: dict, world: SimWorld, settle: float = 0.0) -> tuple[bool, dict[str, float]]:
     """Physical predicate on the simulator state (settle first, or pass ``settle`` seconds).
 
-    The grasped object's pose in the target frame is compared with ``task.goal``: xy within
-    ``success.xy_tol``, z within ``success.z_tol`` (for place: the bottom rests on the base), upright
-    within ``success.tilt_tol_deg`` (angle between the object's and the goal's z axes), yaw within
-    ``success.yaw_tol_deg`` when given; and the object is nearly still (resting, not falling)."""
+    Pose checks (when ``success`` gives any of xy_tol, z_tol, tilt_tol_deg, yaw_tol_deg): the grasped
+    object's pose in the target frame against ``task.goal``: xy within ``xy_tol``, z within ``z_tol`` (for
+    place: the bottom rests on the base), upright within ``tilt_tol_deg`` (angle between the object's and
+    the goal's z axes), yaw within ``yaw_tol_deg``; and the object nearly still (resting, not falling).
+    Particle check (``particles_inside``): at least that fraction of the particles lies in the target's
+    cavity (pour)."""
     if settle > 0:
         world.settle(settle)
     tol = task.get("success") or {}
@@ -396,11 +448,21 @@ def success(task: dict, world: SimWorld, settle: float = 0.0) -> tuple[bool, dic
     v, w = world.velocity("grasp")
     err = {"xy_err": float(np.linalg.norm(d[:2])), "z_err": float(abs(d[2])), "tilt_deg": tilt,
            "yaw_err_deg": yaw, "speed": v, "ang_speed": w}
-    ok = (err["xy_err"] <= float(tol.get("xy_tol", 0.03))
-          and err["z_err"] <= float(tol.get("z_tol", 0.01))
-          and tilt <= float(tol.get("tilt_tol_deg", 15.0))
-          and v <= float(tol.get("max_speed", 0.05))
-          and w <= float(tol.get("max_ang_speed", 1.0)))
-    if "yaw_tol_deg" in tol:
-        ok = ok and yaw <= float(tol["yaw_tol_deg"])
+    ok = True
+    if any(k in tol for k in ("xy_tol", "z_tol", "tilt_tol_deg", "yaw_tol_deg")):
+        ok = (err["xy_err"] <= float(tol.get("xy_tol", np.inf))
+              and err["z_err"] <= float(tol.get("z_tol", np.inf))
+              and tilt <= float(tol.get("tilt_tol_deg", np.inf))
+              and yaw <= float(tol.get("yaw_tol_deg", np.inf))
+              and v <= float(tol.get("max_speed", 0.05))
+              and w <= float(tol.get("max_ang_speed", 1.0)))
+    if "particles_inside" in tol:
+        if not world.n_particles:
+            raise ValueError(f"task '{task.get('name')}': success.particles_inside needs a world built with "
+                             "particles (SimWorld(..., particles=True)) and task.particles.count > 0")
+        p = world.particle_positions()
+        T_wt = world.pose("target")
+        p_t = (p - T_wt[:3, 3]) @ T_wt[:3, :3]
+        err["particles_inside"] = float(objects.inside(task["target"], p_t).mean())
+        ok = ok and err["particles_inside"] >= float(tol["particles_inside"])
     return bool(ok), err
