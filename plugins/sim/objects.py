@@ -93,7 +93,7 @@ def _rz(a: float) -> np.ndarray:
 def _build_mug(dims: dict) -> list[Part]:
     """Hollow cylinder (a ring of wall boxes reaching the table) + bottom disc + a handle along +x.
 
-    dims: radius (outer), height, wall (thickness), handle (reach of the handle beyond the wall),
+    dims: radius (outer), height, wall (thickness), handle (reach of the handle beyond the wall; 0: none),
     optional segments (wall boxes, default 14)."""
     r = float(dims.get("radius", 0.032))
     h = float(dims.get("height", 0.09))
@@ -107,6 +107,8 @@ def _build_mug(dims: dict) -> list[Part]:
         a = (i + 0.5) * 2 * np.pi / n  # offset so no wall box sits exactly where the handle joins
         parts.append(Part("box", (w / 2, half_t, h / 2), (rc * np.cos(a), rc * np.sin(a), h / 2), _rz(a)))
     parts.append(Part("cylinder", (r - w * 0.9, w / 2), (0.0, 0.0, w / 2)))  # bottom
+    if reach <= 0:
+        return parts
     # handle: two arms from the wall and a vertical grip, in the x-z plane
     t = 0.008  # bar thickness
     half_y = 0.006
@@ -283,7 +285,7 @@ def _build_rack(dims: dict) -> list[Part]:
 BUILDERS: dict[str, Callable[[dict], list[Part]]] = {
     "mug": _build_mug,
     "teacup": _build_mug,
-    "pitcher": _build_mug,  # a tall mug: the handle on +x, it pours over its -x lip
+    "pitcher": _build_mug,  # a tall mug (a handle on +x when it has one); it pours over its -x lip
     "coffee_machine": _build_coffee_machine,
     "box": _build_box,
     "book": _build_book,

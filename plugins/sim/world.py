@@ -197,10 +197,14 @@ class SimWorld:
         r = float(cfg.get("radius", 0.007))
         for i in range(self.n_particles):
             b = wb.add_body(name=f"particle{i}", pos=[0.0, 0.0, -1.0 - 0.1 * i])
-            b.add_freejoint(name=f"particle{i}")
+            j = b.add_freejoint(name=f"particle{i}")
+            # viscous drag: a crude stand-in for water's viscosity, so the stream leaves the lip slowly
+            # instead of the spheres rolling out down the tilted pitcher like balls down a chute
+            j.damping[0] = float(cfg.get("damping", 0.0))  # the linear term (mujoco 4 allows a polynomial)
             b.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], mass=float(cfg.get("mass", 0.002)),
                        rgba=objects.rgba(cfg.get("color", "white")), friction=[float(cfg.get("friction", 0.3)),
-                                                                                0.005, 0.0001], condim=3)
+                                                                                0.005, 0.0001], condim=3,
+                       priority=1)  # the particles' friction wins over the vessel's (MuJoCo takes the max)
 
     def fill_particles(self) -> None:
         """Put the particles at rest in the grasped vessel's cavity, in layers from its bottom up."""
