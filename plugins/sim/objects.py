@@ -245,13 +245,16 @@ def _hanger_centre(dims: dict) -> np.ndarray:
 
 def _build_hanger(dims: dict) -> list[Part]:
     """A clothes hanger lying flat: bottom bar along x, shoulders, neck and an open hook along +y (its
-    opening towards -y), all bars ``bar`` wide in the plane and ``thick`` thick (a wooden hanger).
+    opening towards -y), all bars ``bar`` wide in the plane; the bottom bar (a trouser bar) ``thick``
+    thick, the rest ``thin`` (so a hand lying on the table can only take it by its trouser bar).
 
-    dims: span, body, neck, hook_gap, hook_drop, bar, thick."""
+    dims: span, body, neck, hook_gap, hook_drop, bar, thick, thin."""
     o = _hanger_outline(dims)
     thick = float(dims.get("thick", 0.02))
+    thin = float(dims.get("thin", thick))
     off = _hanger_centre(dims)
-    return [_bar(np.asarray(a) - off, np.asarray(b) - off, o["width"], thick) for a, b in o["bars"]]
+    return [_bar(np.asarray(a) - off, np.asarray(b) - off, o["width"], thick if i == 0 else thin)
+            for i, (a, b) in enumerate(o["bars"])]
 
 
 def hook_seat(obj: dict, clearance: float = 0.0) -> np.ndarray:
@@ -260,7 +263,7 @@ def hook_seat(obj: dict, clearance: float = 0.0) -> np.ndarray:
     dims = dict(obj.get("dims") or {})
     o = _hanger_outline(dims)
     x, y = np.asarray(o["seat"]) - _hanger_centre(dims)
-    return np.array([x, y - clearance, float(dims.get("thick", 0.02)) / 2])
+    return np.array([x, y - clearance, float(dims.get("thin", dims.get("thick", 0.02))) / 2])
 
 
 def _build_rack(dims: dict) -> list[Part]:
