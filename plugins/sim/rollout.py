@@ -64,7 +64,7 @@ def plan_open_loop(policy: PolicyRunner, rel0: np.ndarray, done: float, max_step
     poses, rel = [rel0], rel0
     for _ in range(max_steps):
         pred, progress = policy.predict(rel)
-        if progress > done:
+        if progress > done and still_predicted(rel, pred):
             break
         rel = pred[0]
         poses.append(rel)
@@ -138,6 +138,14 @@ def choose_grasp(world: SimWorld, handle, grasps, T_world_obj, final_world, max_
     return fallback[1] if fallback else None
 
 
+def still_predicted(rel: np.ndarray, pred: np.ndarray, tol_m: float = 0.01, tol_deg: float = 3.0) -> bool:
+    """The policy's next pose is where the object already is: with the progress past the threshold, the
+    task is done. (The progress head is only as fine as one keyframe: near the end of a long final motion,
+    such as a slide into a slot, it can pass the threshold one keyframe early, a few cm short.)"""
+    dt, dr = se3.distance(rel, pred[0])
+    return dt < tol_m and np.degrees(dr) < tol_deg
+
+
 def step_towards(rec: Recorder, handle, T_ee: np.ndarray, T_ee_next: np.ndarray) -> bool:
     """Move the hand to ``T_ee_next``: a straight Cartesian line if IK allows, else a joint-space move."""
     duration = max(0.3, se3.distance(T_ee, T_ee_next)[0] / SPEED)
@@ -203,7 +211,7 @@ def run_episode(world: SimWorld, handle, policy: PolicyRunner, grasp: GraspPlugi
         rel = se3.inv(T_world_target) @ T_world_obj
         pred, progress = policy.predict(rel)
         rec.progress = progress
-        if progress > progress_done:
+        if progress > progress_done and still_predicted(rel, pred):
             break
         T_world_obj_next = T_world_target @ pred[0]
         T_ee = handle.ee_pose()
