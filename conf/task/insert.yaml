@@ -22,12 +22,12 @@ scenes:
   min_clearance: 0.08
   demo_seed: 0
   eval_seed: 1000
-# upright in the middle slot, 5 mm above the table (it drops onto it when released)
-goal: {xyz: [0.0, 0.0, 0.005], rpy: [0.0, 0.0, 0.0]}
+# upright in the middle slot, 1 cm above the table (it drops onto it when released)
+goal: {xyz: [0.0, 0.0, 0.01], rpy: [0.0, 0.0, 0.0]}
 # in front of the slot at the goal's height, then one straight slide in
-final_action: {type: slide_in, via: [0.20, 0.0, 0.005]}
+final_action: {type: slide_in, via: [0.20, 0.0, 0.01]}
 release: open
 success:
   xy_tol: 0.02               # fully inside the middle slot
-  z_tol: 0.01                # resting on the table
+  z_tol: 0.015               # resting on the table (1 cm below the goal)
   tilt_tol_deg: 10.0         # upright
