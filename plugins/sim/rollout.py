@@ -112,29 +112,41 @@ def reachable_along(handle, q0: np.ndarray, poses, max_jump: float = 1.0, step_m
     return q
 
 
+def grasp_branches(handle, T_ee: np.ndarray, extra_seeds: int) -> list[np.ndarray]:
+    """Distinct IK solutions for a grasp pose: from home, then from fixed seeds around it (another elbow
+    or wrist branch may clear the target or carry the object through where the first one cannot)."""
+    sols: list[np.ndarray] = []
+    for k in range(extra_seeds + 1):
+        seed = handle.home_q if k == 0 else handle.home_q + np.random.default_rng(k).uniform(-1.0, 1.0,
+                                                                                             len(handle.home_q))
+        q = handle.ik(T_ee, seed)
+        if q is not None and all(np.abs(q - s).max() > 0.3 for s in sols):
+            sols.append(q)
+    return sols
+
+
 def choose_grasp(world: SimWorld, handle, grasps, T_world_obj, final_world, max_tries: int = 64,
-                 near_home: float = 1.6, path_world=None):
+                 near_home: float = 1.6, path_world=None, branch_tries: int = 16, extra_seeds: int = 3):
     """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches in a
     configuration near home (a far IK branch means a long, slow swing of the whole arm) without the arm
-    touching the target at the end; failing that, the reachable one nearest home."""
+    touching the target at the end; failing that, the reachable one nearest home. The best
+    ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches."""
     fallback = None
-    for g in grasps[:max_tries]:
+    path = path_world if path_world is not None else final_world
+    for i, g in enumerate(grasps[:max_tries]):
         T_ee = T_world_obj @ g.T_obj_ee
-        q_grasp = handle.ik(T_ee, handle.home_q)
-        if q_grasp is None:
-            continue
-        q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
-        if q_pre is None:
-            continue
-        path = path_world if path_world is not None else final_world
-        q_final = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path])
-        if q_final is None or any(arm_hits_target(world, handle, q) for q in (q_pre, q_grasp, q_final)):
-            continue
-        reach = float(np.abs(q_pre - handle.home_q).max())
-        if reach < near_home:
-            return g, q_pre, q_grasp
-        if fallback is None or reach < fallback[0]:
-            fallback = (reach, (g, q_pre, q_grasp))
+        for q_grasp in grasp_branches(handle, T_ee, extra_seeds if i < branch_tries else 0):
+            q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
+            if q_pre is None:
+                continue
+            q_final = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path])
+            if q_final is None or any(arm_hits_target(world, handle, q) for q in (q_pre, q_grasp, q_final)):
+                continue
+            reach = float(np.abs(q_pre - handle.home_q).max())
+            if reach < near_home:
+                return g, q_pre, q_grasp
+            if fallback is None or reach < fallback[0]:
+                fallback = (reach, (g, q_pre, q_grasp))
     return fallback[1] if fallback else None
 
 
