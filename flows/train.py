@@ -215,6 +215,8 @@ def quiet_libraries() -> None:
     """Our own lines say what happened; Prefect's run records and HTTP chatter stay out of the console."""
     for name in ("prefect", "httpx", "httpcore", "alembic", "mlflow", "urllib3", "trimesh", "OpenGL"):
         logging.getLogger(name).setLevel(logging.CRITICAL if name == "prefect" else logging.WARNING)
+    # "only got N/M samples" from even surface sampling: the grasp plugin falls back on its own
+    logging.getLogger("trimesh.sample").setLevel(logging.ERROR)
 
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
