@@ -158,17 +158,21 @@ def still_predicted(rel: np.ndarray, pred: np.ndarray, tol_m: float = 0.01, tol_
     return dt < tol_m and np.degrees(dr) < tol_deg
 
 
-def step_towards(rec: Recorder, handle, T_ee: np.ndarray, T_ee_next: np.ndarray) -> bool:
-    """Move the hand to ``T_ee_next``: a straight Cartesian line if IK allows, else a joint-space move."""
-    duration = max(0.3, se3.distance(T_ee, T_ee_next)[0] / SPEED)
-    if motion.move_ee_linear(rec.step, handle, T_ee, T_ee_next, duration=duration, n_waypoints=4,
-                             settle_timeout=0.3):
-        return True
-    q = handle.ik(T_ee_next, handle.q())
-    if q is None:
-        return False
-    motion.move_to(rec.step, handle, q, duration=duration, settle_timeout=0.3)
-    return True
+def step_towards(rec: Recorder, handle, T_ee: np.ndarray, T_ee_next: np.ndarray, max_jump: float = 1.0) -> bool:
+    """Move the hand to ``T_ee_next``: a straight Cartesian line if IK allows, else a joint-space move on
+    the same IK branch; where neither reaches, as far along the step as they do (half, then a quarter:
+    the loop re-observes and asks the policy again). False when not even a quarter step is possible."""
+    for frac in (1.0, 0.5, 0.25):
+        T_goal = se3.interpolate(T_ee, T_ee_next, frac)
+        duration = max(0.3, se3.distance(T_ee, T_goal)[0] / SPEED)
+        if motion.move_ee_linear(rec.step, handle, T_ee, T_goal, duration=duration, n_waypoints=4,
+                                 settle_timeout=0.3):
+            return True
+        q = handle.ik(T_goal, handle.q())
+        if q is not None and np.abs(q - handle.q()).max() < max_jump:  # never a swing of the whole arm
+            motion.move_to(rec.step, handle, q, duration=duration, settle_timeout=0.3)
+            return True
+    return False
 
 
 def holding(handle, world: SimWorld, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
