@@ -90,14 +90,31 @@ def _rz(a: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------- builders
+# open vessels' shape defaults (builders, cavity test and the water filling all read them from here)
+_VESSEL_DEFAULTS = {
+    "mug": {"radius": 0.032, "height": 0.09, "wall": 0.006},
+    "bowl": {"radius": 0.07, "bottom": 0.05, "height": 0.05, "wall": 0.006},
+}
+_VESSEL_KIND = {"mug": "mug", "teacup": "mug", "pitcher": "mug", "bowl": "bowl"}
+
+
+def vessel_dims(obj: dict) -> dict[str, float]:
+    """radius (outer, at the rim), bottom (outer, at the base), height and wall of an open vessel."""
+    kind = obj["type"]
+    if kind not in _VESSEL_KIND:
+        raise ValueError(f"object type '{kind}' has no cavity; vessels: {', '.join(_VESSEL_KIND)}")
+    d = dict(_VESSEL_DEFAULTS[_VESSEL_KIND[kind]], **(obj.get("dims") or {}))
+    d.setdefault("bottom", d["radius"])
+    return {k: float(d[k]) for k in ("radius", "bottom", "height", "wall")}
+
+
 def _build_mug(dims: dict) -> list[Part]:
     """Hollow cylinder (a ring of wall boxes reaching the table) + bottom disc + a handle along +x.
 
     dims: radius (outer), height, wall (thickness), handle (reach of the handle beyond the wall; 0: none),
     optional segments (wall boxes, default 14)."""
-    r = float(dims.get("radius", 0.032))
-    h = float(dims.get("height", 0.09))
-    w = float(dims.get("wall", 0.006))
+    v = vessel_dims({"type": "mug", "dims": dims})
+    r, h, w = v["radius"], v["height"], v["wall"]
     reach = float(dims.get("handle", 0.035))
     n = int(dims.get("segments", 14))
     parts: list[Part] = []
@@ -190,10 +207,8 @@ def _build_bowl(dims: dict) -> list[Part]:
     """An open bowl: a ring of wall boxes flaring outwards from a bottom disc.
 
     dims: radius (outer, at the rim), bottom (outer radius at the base), height, wall, segments."""
-    rt = float(dims.get("radius", 0.07))
-    rb = float(dims.get("bottom", 0.05))
-    h = float(dims.get("height", 0.05))
-    w = float(dims.get("wall", 0.006))
+    v = vessel_dims({"type": "bowl", "dims": dims})
+    rt, rb, h, w = v["radius"], v["bottom"], v["height"], v["wall"]
     n = int(dims.get("segments", 16))
     flare = float(np.arctan2(rt - rb, h))  # wall tilt from the vertical
     slant = float(np.hypot(rt - rb, h))
@@ -310,27 +325,13 @@ ANCHORS: dict[str, Callable[[dict, int], np.ndarray]] = {"mug": _mug_anchors, "t
                                                          "pitcher": _mug_anchors}
 
 
-def _vessel_inside(dims: dict, p: np.ndarray, kind: str) -> np.ndarray:
-    """Points (N x 3, object frame) inside an open vessel's cavity (below the rim, within the walls)."""
-    w = float(dims.get("wall", 0.006))
-    h = float(dims.get("height", 0.09 if kind != "bowl" else 0.05))
-    rt = float(dims.get("radius", 0.032 if kind != "bowl" else 0.07))
-    rb = float(dims.get("bottom", rt)) if kind == "bowl" else rt
-    r_in = rb + (rt - rb) * np.clip(p[:, 2] / h, 0.0, 1.0) - w
-    return (np.hypot(p[:, 0], p[:, 1]) < r_in) & (p[:, 2] > 0.0) & (p[:, 2] < h)
-
-
-# open vessels: which points lie in the cavity (the pour task counts its water particles with this)
-INSIDE: dict[str, Callable[[dict, np.ndarray], np.ndarray]] = {
-    k: (lambda d, p, k=k: _vessel_inside(d, p, k)) for k in ("mug", "teacup", "pitcher", "bowl")}
-
-
 def inside(obj: dict, points: np.ndarray) -> np.ndarray:
-    """Which points (N x 3, in the object frame) lie inside the object's cavity (vessels only)."""
-    kind = obj["type"]
-    if kind not in INSIDE:
-        raise ValueError(f"object type '{kind}' has no cavity; vessels: {', '.join(INSIDE)}")
-    return INSIDE[kind](dict(obj.get("dims") or {}), np.atleast_2d(np.asarray(points, float)))
+    """Which points (N x 3, in the object frame) lie inside an open vessel's cavity (below the rim,
+    within the walls); the pour task counts its water particles with this."""
+    v = vessel_dims(obj)
+    p = np.atleast_2d(np.asarray(points, float))
+    r_in = v["bottom"] + (v["radius"] - v["bottom"]) * np.clip(p[:, 2] / v["height"], 0.0, 1.0) - v["wall"]
+    return (np.hypot(p[:, 0], p[:, 1]) < r_in) & (p[:, 2] > 0.0) & (p[:, 2] < v["height"])
 
 
 # ----------------------------------------------------------------------------------------- public

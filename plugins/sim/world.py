@@ -115,8 +115,9 @@ class SimWorld:
         self._qadr = int(m.jnt_qposadr[jid])
         self._vadr = int(m.jnt_dofadr[jid])
         self._mocap = int(m.body_mocapid[self._bid["target"]])
-        self._particle_qadr = [int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"particle{i}")])
-                               for i in range(self.n_particles)]
+        pj = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"particle{i}") for i in range(self.n_particles)]
+        self._particle_qadr = [int(m.jnt_qposadr[j]) for j in pj]
+        self._particle_dofs = [int(m.jnt_dofadr[j]) + k for j in pj for k in range(6)]
         self._renderer: mujoco.Renderer | None = None
         mujoco.mj_forward(m, self.data)
 
@@ -212,29 +213,21 @@ class SimWorld:
             return
         cfg = self.task.get("particles") or {}
         r = float(cfg.get("radius", 0.007))
-        dims = self.task["grasp"].get("dims") or {}
-        r_in = float(dims.get("radius", 0.03)) - float(dims.get("wall", 0.006))
+        v = objects.vessel_dims(self.task["grasp"])
+        r_in = v["bottom"] - v["wall"]
         rr = max(r_in - 1.1 * r, 0.0)
         ring = max(1, min(6, int(2 * np.pi * rr / (2.2 * r))))  # particles per layer, touching the wall
         pts = []
         for i in range(self.n_particles):
             layer, k = divmod(i, ring)
             a = 2 * np.pi * k / ring + 0.5 * layer
-            pts.append([rr * np.cos(a), rr * np.sin(a), float(dims.get("wall", 0.006)) + r * (1.2 + 2.2 * layer)])
+            pts.append([rr * np.cos(a), rr * np.sin(a), v["wall"] + r * (1.2 + 2.2 * layer)])
         T = self.pose("grasp")
         for qa, p in zip(self._particle_qadr, pts):
             self.data.qpos[qa:qa + 3] = T[:3, :3] @ np.asarray(p) + T[:3, 3]
             self.data.qpos[qa + 3:qa + 7] = [1.0, 0.0, 0.0, 0.0]
-        self.data.qvel[self._particle_dofs()] = 0.0
+        self.data.qvel[self._particle_dofs] = 0.0
         mujoco.mj_forward(self.model, self.data)
-
-    def _particle_dofs(self) -> list[int]:
-        m = self.model
-        out = []
-        for i in range(self.n_particles):
-            adr = int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"particle{i}")])
-            out.extend(range(adr, adr + 6))
-        return out
 
     def particle_positions(self) -> np.ndarray:
         """World positions (N x 3) of the particles."""
