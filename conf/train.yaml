@@ -14,6 +14,7 @@ defaults:
   - filter: trajectory
   - policy: spot
   - grasp: antipodal
+  - evaluator: sim
   - _self_
 
 state_dir: ${oc.env:MARIONETTE_HOME,.marionette}   # cache and artifacts; a fresh directory is a cold start
@@ -25,13 +26,10 @@ keyframes:                     # SPOT's: a new keyframe when the object moved or
   trans: 0.05
   rot_deg: 20.0
   still: 0.001                 # metres per frame below which the object counts as stopped
-eval:
+eval:                          # what any evaluator runs (the evaluator's own options: conf/evaluator)
   episodes: 20                 # held-out initial scenes, never among the demo scenes
-  seed: 0
+  seed: 0                      # another seed draws another set of held-out scenes
   record_video: true           # one rollout video (the first episode) goes to MLflow
-  max_steps: 40                # policy steps before an episode times out
-  progress_done: 0.95          # the move phase ends once the predicted progress exceeds this
-  settle_seconds: 1.0
 mlflow:
   tracking_uri: sqlite:///mlflow.db
   experiment: marionette

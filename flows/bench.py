@@ -16,8 +16,12 @@ from pathlib import Path
 # the seed's Table 4.3 (RTX 4090 + RTX 3090), per step: runs, total minutes
 SEED = {"capture": (1, 1), "mesh": (2, 4), "video": (15, 12), "interpolator": (15, 1), "depth": (15, 5),
         "segmenter": (30, 9), "tracker": (30, 13), "policy": (1, 25)}
-ORDER = ["capture", "prompter", "video", "interpolator", "depth", "calibrate", "segmenter", "mesh", "tracker",
-         "demos", "filter", "policy", "evaluate"]
+def stage_order() -> list[str]:
+    """The stages in the order of the DAG (one table, read by the run, the report and this)."""
+    from flows.dag import order
+    from flows.train import DAG
+
+    return order(DAG)
 
 
 def latest_run(tracking_uri: str, experiment: str):
@@ -38,7 +42,7 @@ def node_table(run) -> str:
     lines = ["| step | this run: time (s) | cache hit | seed (Table 4.3): runs, total |",
              "|---|---:|---:|---:|"]
     total = 0.0
-    for node in ORDER:
+    for node in stage_order():
         t = run.get(f"metrics.time.{node}")
         if t is None or t != t:
             continue

@@ -38,8 +38,12 @@ def check_overrides(args: list[str]) -> None:
         first = str(e).strip().splitlines()[0]
         raise UsageError(f"malformed override: {first}") from None
     external_conf = any(o.key_or_group.startswith("hydra.searchpath") for o in parsed)
+    chosen = {o.key_or_group: str(o.value()) for o in parsed
+              if "." not in o.key_or_group and not o.is_sweep_override() and o.key_or_group in KINDS}
     for o in parsed:
         group = o.key_or_group
+        if "." in group and not external_conf and o.is_add() is False and not o.is_force_add():
+            _check_option(group, chosen)
         if "." in group or group.startswith("hydra") or o.is_delete():
             continue
         values = [str(v) for v in o.sweep_iterator()] if o.is_sweep_override() else [str(o.value())]
@@ -56,6 +60,33 @@ def check_overrides(args: list[str]) -> None:
                 if name not in group_choices(group) and not external_conf:
                     raise UsageError(f"{group} plugin '{name}' is installed but has no config "
                                      f"conf/{group}/{name}.yaml; add one, or pass hydra.searchpath=[pkg://<its package>.conf]")
+
+
+def default_choice(group: str) -> str | None:
+    import yaml
+
+    for item in yaml.safe_load((CONF / "train.yaml").read_text())["defaults"]:
+        if isinstance(item, dict) and group in item:
+            return str(item[group])
+    return None
+
+
+def _check_option(key: str, chosen: dict[str, str]) -> None:
+    """``grasp.n_sampels=5``: a plugin option that does not exist, named with the closest one (Hydra's own
+    message for it is a traceback-like block)."""
+    kind, option = key.split(".")[0], key.split(".")[1]
+    if kind not in KINDS:
+        return
+    name = chosen.get(kind) or default_choice(kind)
+    if name is None:
+        return
+    try:
+        fields = registry.options_fields(kind, name)
+    except registry.UnknownPlugin:
+        return
+    if option != "name" and option not in fields:
+        raise UsageError(f"{kind}.{option}: not an option of {kind} plugin '{name}'{_closest(option, fields)} "
+                         f"(options: {', '.join(fields)})")
 
 
 def main_guard(argv: list[str] | None = None) -> None:

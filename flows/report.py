@@ -1,5 +1,5 @@
-"""What a run tells its user: quality metrics against the sim's hidden truth, the per-node table, the
-MLflow run (params, metrics, artifacts) and the closing lines."""
+"""What a run tells its user: the per-node table, the MLflow run (params, metrics, artifacts) and the
+closing lines. (The quality metrics against the sim's hidden truth are ``plugins/sim/metrics.py``.)"""
 from __future__ import annotations
 
 import logging
@@ -9,85 +9,14 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from registry import se3
-from registry.artifacts import DepthVideo, PoseTrack
 
 log = logging.getLogger("marionette")
 
-NODE_ORDER = ["capture", "prompter", "video", "interpolator", "depth", "calibrate", "segmenter", "mesh",
-              "tracker", "demos", "filter", "policy", "evaluate"]
-
-
-# -- quality against the hidden truth (None of this is visible to the plugins) ----------------------
-def depth_quality(depth: DepthVideo) -> dict:
-    truth = (depth.truth or {}).get("depth")
-    if truth is None:
-        return {}
-    est = depth.depth[depth.truth.get("depth_frames", slice(None))]
-    valid = (truth > 0) & (est > 0)
-    if not valid.any():
-        return {}
-    absrel = np.abs(est[valid] - truth[valid]) / truth[valid]
-    return {"depth_absrel": float(absrel.mean())}
-
-
-def mask_quality(masks) -> dict:
-    """Mean IoU of each object's mask against the true visible pixels (on the frames the truth has)."""
-    truth = getattr(masks, "truth", None)
-    if not truth:
-        return {}
-    est = masks.index[truth["frames"]]
-    ious = []
-    for i in range(len(masks.labels)):
-        a, b = est == i + 1, truth["index"] == i + 1
-        union = (a | b).sum(axis=(1, 2))
-        inter = (a & b).sum(axis=(1, 2))
-        ok = union > 0
-        if ok.any():
-            ious.append(float((inter[ok] / union[ok]).mean()))
-    return {"mask_iou": float(np.mean(ious))} if ious else {}
-
-
-def track_quality(track: PoseTrack) -> dict:
-    truth = track.truth or {}
-    if "poses" not in truth or "T_world_cam" not in truth:
-        return {}
-    times = np.arange(len(next(iter(track.poses.values())))) / track.fps
-    T_cam_world = se3.inv(np.asarray(truth["T_world_cam"]))
-    errs_t, errs_r = [], []
-    for role, name in (("grasp", 0), ("target", 1)):
-        names = list(track.poses)
-        if role not in truth["poses"] or name >= len(names):
-            continue
-        gt = T_cam_world[None] @ se3.resample(np.asarray(truth["poses"][role]), np.asarray(truth["times"]), times)
-        est = track.poses[names[name]]
-        errs_t.append(np.linalg.norm(est[:, :3, 3] - gt[:, :3, 3], axis=1).mean())
-        errs_r.append(np.mean([np.degrees(se3.distance(a, b)[1]) for a, b in zip(est[::8], gt[::8])]))
-    if not errs_t:
-        return {}
-    return {"track_err_m": float(np.mean(errs_t)), "track_err_deg": float(np.mean(errs_r))}
-
-
-def filter_quality(demos: list, keep: list[bool]) -> dict:
-    """Precision and recall of the rejections against the videos' hidden failure labels."""
-    failed = [bool((d.truth or {}).get("failure")) for d in demos]
-    if not any(d.truth for d in demos):
-        return {}
-    rejected = [not k for k in keep]
-    tp = sum(f and r for f, r in zip(failed, rejected))
-    out = {"videos_failed": float(sum(failed))}
-    if any(rejected):
-        out["filter_precision"] = tp / sum(rejected)
-    if any(failed):
-        out["filter_recall"] = tp / sum(failed)
-    return out
-
-
 # -- the per-node table -----------------------------------------------------------------------------
-def node_table(summary: dict[str, dict]) -> str:
+def node_table(summary: dict[str, dict], order: list[str]) -> str:
     rows = ["| node | runs | cache hits | wall time (s) |", "|---|---:|---:|---:|"]
     total = 0.0
-    for node in sorted(summary, key=lambda n: NODE_ORDER.index(n) if n in NODE_ORDER else 99):
+    for node in sorted(summary, key=lambda n: order.index(n) if n in order else len(order)):
         s = summary[node]
         total += s["seconds"]
         rows.append(f"| {node} | {s['runs']} | {s['hits']}/{s['runs']} | {s['seconds']:.1f} |")
@@ -130,19 +59,22 @@ def write_video(frames: np.ndarray, path: Path, fps: float = 20) -> Path:
 
 
 # -- the end of a run -------------------------------------------------------------------------------
-def finish(cfg: DictConfig, out: dict, hydra_cfg: Any) -> float:
+def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     import mlflow
+    from hydra.core.hydra_config import HydraConfig
 
     from flows import tracking
+    from flows.dag import kinds, order
 
+    hydra_cfg = HydraConfig.get()
     refs, nodes = out["refs"], out["nodes"]
     summary = nodes.summary()
     result = refs["evaluate"].load()
     verdict = refs["filter"].load()
-    policy = refs["policy"].load()
+    policy = refs["trained"].load()
     demos = refs["demos"].load()
     outdir = Path(hydra_cfg.runtime.output_dir)
-    table = node_table(summary)
+    table = node_table(summary, order(dag))
     (outdir / "nodes.md").write_text(table + "\n")
 
     exp_id = tracking.setup(cfg.mlflow.tracking_uri, cfg.mlflow.experiment)
@@ -154,8 +86,7 @@ def finish(cfg: DictConfig, out: dict, hydra_cfg: Any) -> float:
     run_name = f"{cfg.task.name}-{result.robot}-{hydra_cfg.job.num if parent else 'run'}"
     with mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=tags) as run:
         params = {}
-        for kind in ["capture", "prompter", "video", "interpolator", "depth", "segmenter", "mesh", "tracker",
-                     "filter", "policy", "grasp", "robot"]:
+        for kind in kinds(dag):
             params.update(tracking.flatten(OmegaConf.to_container(cfg[kind], resolve=True), f"{kind}."))
         params.update(tracking.flatten(OmegaConf.to_container(cfg.eval, resolve=True), "eval."))
         params.update(tracking.flatten(OmegaConf.to_container(cfg.keyframes, resolve=True), "keyframes."))
@@ -171,7 +102,6 @@ def finish(cfg: DictConfig, out: dict, hydra_cfg: Any) -> float:
             if name in policy:
                 metrics[f"policy.{name}"] = float(policy[name])
         metrics.update(nodes.metric_means())
-        metrics.update(filter_quality(demos, verdict.keep))
         causes: dict[str, int] = {}
         for e in result.episodes:
             if not e.success:
@@ -185,8 +115,8 @@ def finish(cfg: DictConfig, out: dict, hydra_cfg: Any) -> float:
         cfg_path.write_text(OmegaConf.to_yaml(cfg, resolve=True))
         mlflow.log_artifact(str(cfg_path))
         mlflow.log_artifact(str(outdir / "nodes.md"))
-        if Path(policy["checkpoint"]).exists():
-            mlflow.log_artifact(policy["checkpoint"], "checkpoint")
+        if Path(policy["path"]).exists():
+            mlflow.log_artifact(policy["path"], "checkpoint")
         mlflow.log_artifact(str(plot_trajectories(demos, verdict.keep, outdir / "trajectories.png")))
         if result.video is not None and len(result.video):
             mlflow.log_artifact(str(write_video(result.video, outdir / "rollout.mp4")))

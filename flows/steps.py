@@ -4,15 +4,58 @@ calibrate (the seed's eq. 3.1) -> relative trajectory -> keyframes -> progress l
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from registry import se3
-from registry.artifacts import Demo, DepthVideo, PoseTrack
+from registry.artifacts import Demo, DepthVideo, FilterVerdict, PoseTrack
+from registry.options import InputError, check
 
 
-class StepError(ValueError):
+class StepError(InputError):
     """Bad input to a fixed step; the message names the step and the input."""
+
+
+# -- the fixed steps' configs (``conf/train.yaml``), declared once ---------------------------------------
+@dataclass(frozen=True)
+class CalibrateConfig:
+    max_depth: float = 5.0  # metres; farther calibrated depth is treated as invalid
+
+    def __post_init__(self):
+        check(self.max_depth > 0, "max_depth", f"must be > 0, got {self.max_depth}")
+
+
+@dataclass(frozen=True)
+class KeyframeConfig:
+    trans: float = 0.05  # a new keyframe when the object moved this far (m) ...
+    rot_deg: float = 20.0  # ... or turned this much
+    still: float = 1e-3  # metres per frame below which the object counts as stopped
+
+    def __post_init__(self):
+        for k in ("trans", "rot_deg", "still"):
+            check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    episodes: int = 20  # held-out initial scenes, never among the demo scenes
+    seed: int = 0  # draws the held-out scenes (another seed, another set) and the policy's noise
+    record_video: bool = True  # one rollout video (the first episode) goes to MLflow
+
+    def __post_init__(self):
+        check(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
+        check(self.seed >= 0, "seed", f"must be >= 0, got {self.seed}")
+
+
+def kept(demos: list[Demo], verdict: FilterVerdict) -> list[Demo]:
+    """The demonstrations the filter kept; at least two, or there is nothing to learn from."""
+    out = [d for d, k in zip(demos, verdict.keep) if k]
+    if len(out) < 2:
+        raise StepError(f"filter: only {len(out)} of {len(demos)} demonstrations survived "
+                        f"({'; '.join(r for r in verdict.reasons if r)}); nothing to train on")
+    return out
 
 
 def fit_disparity(relative: np.ndarray, metric: np.ndarray) -> tuple[float, float, int]:

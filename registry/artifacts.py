@@ -47,6 +47,10 @@ class Capture:
     stereo_scene: int = 0  # which of ``scenes`` the stereo pair shows
     truth: dict[str, Any] | None = None
 
+    def stereo_video(self) -> "Video":
+        """The stereo pair's left image as a one-frame video (what a segmenter takes)."""
+        return Video(frames=self.stereo.left[None], fps=1.0, scene=self.stereo_scene, truth=self.truth)
+
 
 @dataclass
 class Prompts:
@@ -135,6 +139,15 @@ class Grasp:
     T_obj_ee: np.ndarray
     width: float
     score: float
+
+
+@dataclass
+class GripperSpec:
+    """What a grasp planner knows of a robot's hand (``RobotPlugin.gripper``)."""
+
+    spheres: np.ndarray  # N x 4 [x, y, z, r] in the grasp frame, hand fully open (collision proxy)
+    max_opening: float  # metres between the fingers fully open
+    min_width: float  # narrowest object width (m) the fingers can hold
 
 
 @dataclass

@@ -8,9 +8,12 @@ cache key: bump it when a change alters outputs in a way the module's source has
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import numpy as np
+
+from registry.options import NoOptions, as_dict, parse
 
 from registry.artifacts import (
     Camera,
@@ -19,6 +22,7 @@ from registry.artifacts import (
     DepthVideo,
     FilterVerdict,
     Grasp,
+    GripperSpec,
     Masks,
     Mesh,
     PoseTrack,
@@ -28,19 +32,30 @@ from registry.artifacts import (
 
 
 class Plugin(ABC):
+    """``Options`` (a dataclass) declares the plugin's options once: names, types, defaults, docs.
+    The constructor parses the YAML's keyword arguments into ``self.opts`` (a bad key or value is a
+    ``ConfigError`` naming it); ``self.options`` is the same as a plain dict."""
+
     version: str = "1"
+    kind: ClassVar[str] = ""
+    Options: ClassVar[type] = NoOptions
 
     def __init__(self, **options: Any):
-        self.options = options
+        self.opts = parse(self.Options, options, self.kind or type(self).__name__)
+        self.options = as_dict(self.opts)
 
 
 class CapturePlugin(Plugin):
+    kind = "capture"
+
     @abstractmethod
     def capture(self, task: dict) -> Capture:
         """Initial RGBD images of the task's scene (``task`` is the resolved ``conf/task`` YAML)."""
 
 
 class PrompterPlugin(Plugin):
+    kind = "prompter"
+
     @abstractmethod
     def expand(self, base_prompt: str, images: list[np.ndarray]) -> Prompts:
         """Extended video prompt (the seed's Figure 3.2) and the two entity names (Figure 3.3).
@@ -50,24 +65,32 @@ class PrompterPlugin(Plugin):
 
 
 class VideoPlugin(Plugin):
+    kind = "video"
+
     @abstractmethod
     def generate(self, capture: Capture, scene: int, prompts: Prompts, task: dict, seed: int) -> Video:
         """One demonstration video starting from ``capture.scenes[scene]``."""
 
 
 class InterpolatorPlugin(Plugin):
+    kind = "interpolator"
+
     @abstractmethod
     def interpolate(self, video: Video, factor: int) -> Video:
         """Raise the frame rate by ``factor`` (16 -> 32 fps: T frames become factor * (T - 1) + 1)."""
 
 
 class DepthPlugin(Plugin):
+    kind = "depth"
+
     @abstractmethod
     def estimate(self, video: Video) -> DepthVideo:
         """Per-frame depth of the video, metric or relative (calibrated afterwards by eq. 3.1)."""
 
 
 class SegmenterPlugin(Plugin):
+    kind = "segmenter"
+
     @abstractmethod
     def segment(self, video: Video, prompts: list[str]) -> Masks:
         """Masks of all prompts at once in every frame, with suppression across prompts.
@@ -75,12 +98,16 @@ class SegmenterPlugin(Plugin):
 
 
 class MeshPlugin(Plugin):
+    kind = "mesh"
+
     @abstractmethod
     def reconstruct(self, capture: Capture, masks: Masks, name: str) -> Mesh:
         """Metric mesh of object ``name`` from the stereo pair and its masks (frame 0 of ``masks``)."""
 
 
 class TrackerPlugin(Plugin):
+    kind = "tracker"
+
     @abstractmethod
     def track(
         self, video: Video, depth: DepthVideo, masks: Masks, meshes: dict[str, Mesh], camera: Camera
@@ -89,12 +116,16 @@ class TrackerPlugin(Plugin):
 
 
 class FilterPlugin(Plugin):
+    kind = "filter"
+
     @abstractmethod
     def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
         """Which demonstrations to keep (the seed rejects by hand; these plugins do it automatically)."""
 
 
 class PolicyPlugin(Plugin):
+    kind = "policy"
+
     @abstractmethod
     def train(self, demos: list[Demo], out_path: str) -> dict:
         """Train on keyframed demos, save a checkpoint at ``out_path``; return training metrics."""
@@ -106,11 +137,18 @@ class PolicyPlugin(Plugin):
 
 class PolicyRunner(ABC):
     @abstractmethod
+    def reset(self, seed: int) -> None:
+        """Start a new episode: forget the observation history and reseed the sampler, so that an
+        episode's outcome depends on its own seed only, not on the episodes run before it."""
+
+    @abstractmethod
     def predict(self, T_target_grasp: np.ndarray) -> tuple[np.ndarray, float]:
         """From the current relative pose: the next ``horizon`` poses (H x 4 x 4) and the progress."""
 
 
 class GraspPlugin(Plugin):
+    kind = "grasp"
+
     @abstractmethod
     def propose(
         self,
@@ -119,7 +157,7 @@ class GraspPlugin(Plugin):
         target_mesh: Mesh,
         T_world_target: np.ndarray,
         final_poses: np.ndarray,
-        gripper: dict,
+        gripper: GripperSpec,
     ) -> list[Grasp]:
         """Grasps on ``mesh``, best first, that stay clear of the target at ``final_poses``
         (the planned world poses of the object near 95% progress) and of the table at the start."""
@@ -129,32 +167,50 @@ class RobotPlugin(Plugin):
     """An embodiment: its MuJoCo model, its IK and its gripper. Everything else is shared.
 
     Options come from ``conf/robot/<name>.yaml`` (description file, end-effector frame, home pose,
-    joint limits, gripper, grasp offset), so another arm needs a YAML, not code.
+    joint limits, gripper, grasp offset), so another arm needs a YAML, not code. An evaluator uses a
+    robot only through this class and ``RobotHandle``.
     """
 
+    kind = "robot"
+    label: str  # the robot's name in reports; its MuJoCo names are prefixed ``<label>/``
+
+    @property
     @abstractmethod
-    def attach(self, spec, T_world_base: np.ndarray) -> None:
-        """Add the arm, its gripper and their actuators to a scene ``mujoco.MjSpec``."""
+    def gripper(self) -> GripperSpec:
+        """The hand as the grasp planner sees it (collision spheres in the grasp frame, opening)."""
+
+    @abstractmethod
+    def attach(self, spec, T_world_base: np.ndarray | None = None) -> None:
+        """Add the arm, its gripper and their actuators to a scene ``mujoco.MjSpec`` with the base at
+        ``T_world_base`` (None: the plugin's default base pose), before the scene is compiled."""
 
     @abstractmethod
     def bind(self, model, data) -> "RobotHandle":
-        """Handle to the arm inside a compiled scene."""
+        """Handle to the arm inside the compiled scene (``mujoco.MjModel``, ``mujoco.MjData``)."""
 
 
 class RobotHandle(ABC):
     """Control of one arm in a running simulation. ``T_world_ee`` is the grasp frame: origin between
-    the fingertips, z along the approach direction, y along the finger closing axis."""
+    the fingertips, z along the approach direction, y along the finger closing axis. Joint vectors are
+    the arm's joints only (fingers excluded), in the plugin's order; ``q`` of a continuous joint is its
+    angle. The handle never steps the simulation: the scene owner does."""
 
-    home_q: np.ndarray
+    home_q: np.ndarray  # the arm's rest pose
     max_opening: float  # metres between the fingers when fully open
+    gripper: GripperSpec  # the plugin's ``RobotPlugin.gripper``
+    timestep: float  # seconds per physics step of the bound model (the motion primitives' default dt)
 
     @abstractmethod
     def reset(self, q: np.ndarray | None = None) -> None:
-        """Set the arm to ``q`` (default home) with the gripper open, at rest."""
+        """Set the arm to ``q`` (default home) with the gripper open, at rest, targets at ``q``."""
 
     @abstractmethod
     def q(self) -> np.ndarray:
         """Current arm joint positions."""
+
+    @abstractmethod
+    def qd(self) -> np.ndarray:
+        """Current arm joint velocities."""
 
     @abstractmethod
     def ee_pose(self) -> np.ndarray:
@@ -166,11 +222,18 @@ class RobotHandle(ABC):
 
     @abstractmethod
     def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None) -> np.ndarray | None:
-        """Joint positions reaching ``T_world_ee`` within tolerance, or None when unreachable."""
+        """Joint positions reaching ``T_world_ee`` within tolerance, or None when unreachable; searched
+        from ``q_init`` (default: the current ``q``) first. Deterministic given its arguments: any
+        restarts are seeded afresh on every call, never by the calls before."""
 
     @abstractmethod
     def command(self, q: np.ndarray) -> None:
-        """Set the arm's joint position targets (actuators track them as physics steps)."""
+        """Set the arm's joint position targets (clipped to the limits; actuators track them as
+        physics steps)."""
+
+    @abstractmethod
+    def target(self) -> np.ndarray:
+        """The arm's current joint position targets (the last ``command``, as clipped)."""
 
     @abstractmethod
     def grip(self, close: bool) -> None:
@@ -179,6 +242,32 @@ class RobotHandle(ABC):
     @abstractmethod
     def gripper_opening(self) -> float:
         """Current distance between the fingers (metres)."""
+
+    @abstractmethod
+    def touching(self, body_id: int) -> bool:
+        """Whether the fingers (every one of them) are in contact with body ``body_id`` now."""
+
+    @abstractmethod
+    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = ()) -> bool:
+        """Whether the arm set kinematically at ``q`` would penetrate anything that is not the robot:
+        any robot body but the fingers against any other body not in ``ignore_bodies`` (the table, the
+        target, ...). The simulation state is left as it was."""
+
+
+class EvaluatorPlugin(Plugin):
+    """Runs a trained policy closed loop on a robot and judges each episode (the seed's Section 3.5).
+
+    ``sim`` is the MuJoCo world; a real robot's cell or another simulator is another plugin."""
+
+    kind = "evaluator"
+
+    @abstractmethod
+    def evaluate(self, task: dict, robot: RobotPlugin, policy: PolicyRunner, grasp: GraspPlugin,
+                 meshes: dict[str, Mesh], prompts: Prompts, episodes: int, seed: int,
+                 record_video: bool, only: list[int] | None = None) -> EvalResult:
+        """``episodes`` episodes from initial scenes drawn by ``seed`` (never the demo scenes); with
+        ``only``, just those episode indices. Episode ``i`` depends only on ``(seed, i)``: the policy is
+        reset with a seed of its own (``PolicyRunner.reset``)."""
 
 
 KINDS: dict[str, type[Plugin]] = {
@@ -194,6 +283,7 @@ KINDS: dict[str, type[Plugin]] = {
     "policy": PolicyPlugin,
     "grasp": GraspPlugin,
     "robot": RobotPlugin,
+    "evaluator": EvaluatorPlugin,
 }
 
 __all__ = ["KINDS", "Plugin", "PolicyRunner", "RobotHandle"] + [c.__name__ for c in KINDS.values()]

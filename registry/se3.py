@@ -91,3 +91,19 @@ def T_to_mj(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """4 x 4 pose to MuJoCo (pos, quat w-x-y-z)."""
     x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
     return T[:3, 3].copy(), np.array([w, x, y, z])
+
+
+def from_spec(spec=None) -> np.ndarray:
+    """A pose as config writes it: ``{xyz: [..], rpy: [..]}`` or ``{xyz: [..], yaw: ..}`` (radians;
+    rpy is extrinsic x-y-z, as URDF), a 6-list xyz + rpy, or a 4 x 4 matrix. None is the identity."""
+    if spec is None:
+        return np.eye(4)
+    if isinstance(spec, np.ndarray) and spec.shape == (4, 4):
+        return spec.astype(float)
+    if hasattr(spec, "get"):
+        xyz = spec.get("xyz", (0.0, 0.0, 0.0))
+        rpy = spec.get("rpy", (0.0, 0.0, float(spec.get("yaw", 0.0))))
+    else:
+        vals = [float(v) for v in spec]
+        xyz, rpy = vals[:3], (vals[3:6] if len(vals) >= 6 else (0.0, 0.0, 0.0))
+    return make(Rotation.from_euler("xyz", np.asarray(rpy, dtype=float)), np.asarray(xyz, dtype=float))

@@ -6,6 +6,7 @@ ee_frame: panda_hand
 # grasp frame in ee_frame: origin between the fingertip pads, z = approach, y = closing axis
 grasp_offset: {xyz: [0.0, 0.0, 0.1034], rpy: [0.0, 0.0, 0.0]}
 base: {xyz: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}   # used when the scene passes no base pose
+visuals: false            # true: the URDF's visual meshes are drawn (converted to STL if need be)
 arm_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]
 home: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 arm:

@@ -7,6 +7,7 @@ ee_frame: tool0           # flange frame, z out of the flange
 # fingertips (pads reach the tips, as on a Robotiq hand), so thin objects lying on the table can be pinched
 grasp_offset: {xyz: [0.0, 0.0, 0.108], rpy: [0.0, 0.0, 0.0]}
 base: {xyz: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
+visuals: false            # true: the URDF's visual meshes are drawn (converted to STL if need be)
 arm_joints: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]
 home: [0.0, -1.9, 1.9, -1.571, -1.571, 0.0]
 arm:

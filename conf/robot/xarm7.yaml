@@ -6,6 +6,7 @@ ee_frame: link7           # flange frame (= link_eef), z out of the flange
 # grasp frame in link7: the added palm (4 cm) and fingers (8 cm) put the pads' centre 8 cm out
 grasp_offset: {xyz: [0.0, 0.0, 0.08], rpy: [0.0, 0.0, 0.0]}
 base: {xyz: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
+visuals: false            # true: the URDF's visual meshes are drawn (converted to STL if need be)
 arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6, joint7]
 home: [0.0, -0.52, 0.0, 1.17, 0.0, 1.69, 0.0]   # grasp 0.31 m out, 0.49 m up, pointing down (as the panda home)
 arm:

@@ -33,5 +33,5 @@ success:
   z_tol: 0.01                # mug bottom resting on the base
   tilt_tol_deg: 15.0         # upright
 # the embedded world's fixed ZED-like camera (optional; these are the defaults): position, the point it
-# looks at (world z up in the image), vertical field of view in degrees. Used by plugins/sim/world.py.
+# looks at (world z up in the image), vertical field of view in degrees (plugins/sim/camera.py).
 camera: {pos: [0.5, -0.8, 0.5], lookat: [0.5, 0.02, 0.12], fovy: 60.0}

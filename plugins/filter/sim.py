@@ -3,10 +3,12 @@ from __future__ import annotations
 
 from registry.artifacts import Demo, FilterVerdict, PoseTrack
 from registry.contracts import FilterPlugin
+from registry.options import NoOptions
 
 
 class SimFilter(FilterPlugin):
     version = "1"
+    Options = NoOptions
 
     def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
         reasons = []

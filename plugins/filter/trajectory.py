@@ -7,11 +7,14 @@ the other demonstrations end (stopped short, or the wrong final pose).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from registry import se3
 from registry.artifacts import Demo, FilterVerdict, PoseTrack
 from registry.contracts import FilterPlugin
+from registry.options import check
 
 
 def step_sizes(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -47,19 +50,26 @@ def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float
 class TrajectoryFilter(FilterPlugin):
     version = "1"
 
-    def __init__(self, max_step_m: float = 0.06, max_step_deg: float = 20.0, target_still_m: float = 0.02,
-                 min_valid: float = 0.9, final_tol_m: float = 0.03, final_tol_deg: float = 20.0, **kw):
-        super().__init__(**kw)
-        self.max_step_m, self.max_step_deg = max_step_m, max_step_deg
-        self.target_still_m, self.min_valid = target_still_m, min_valid
-        self.final_tol_m, self.final_tol_deg = final_tol_m, final_tol_deg
+    @dataclass(frozen=True)
+    class Options:
+        max_step_m: float = 0.06  # per frame at 32 fps; the puppet moves up to ~3.5 cm, a jump is 10-20 cm
+        max_step_deg: float = 20.0
+        target_still_m: float = 0.02
+        min_valid: float = 0.9  # share of frames the tracker must have
+        final_tol_m: float = 0.03  # from the consensus final pose
+        final_tol_deg: float = 20.0
+
+        def __post_init__(self):
+            for k in ("max_step_m", "max_step_deg", "target_still_m", "final_tol_m", "final_tol_deg"):
+                check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
+            check(0.0 <= self.min_valid <= 1.0, "min_valid", f"must be in [0, 1], got {self.min_valid}")
 
     def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
         reasons = []
         for demo, track in zip(demos, tracks):
             reasons.append(self._single(demo, track))
         finals = np.stack([d.T_target_grasp[-1] for d in demos])
-        for i, r in enumerate(final_pose_outliers(finals, self.final_tol_m, self.final_tol_deg)):
+        for i, r in enumerate(final_pose_outliers(finals, self.opts.final_tol_m, self.opts.final_tol_deg)):
             if not reasons[i] and r:
                 reasons[i] = r
         return FilterVerdict(keep=[not r for r in reasons], reasons=reasons)
@@ -67,15 +77,15 @@ class TrajectoryFilter(FilterPlugin):
     def _single(self, demo: Demo, track: PoseTrack) -> str:
         names = list(track.poses)
         valid = np.mean([track.valid[n].mean() for n in names])
-        if valid < self.min_valid:
+        if valid < self.opts.min_valid:
             return f"tracking valid in only {valid:.0%} of frames"
         dt, dr = step_sizes(demo.T_target_grasp)
-        if dt.max() > self.max_step_m:
+        if dt.max() > self.opts.max_step_m:
             return f"object jumps {dt.max() * 100:.1f} cm in one frame"
-        if dr.max() > self.max_step_deg:
+        if dr.max() > self.opts.max_step_deg:
             return f"object turns {dr.max():.0f} deg in one frame"
         target = track.poses[names[1]]
         drift = np.linalg.norm(target[:, :3, 3] - target[0, :3, 3], axis=1).max()
-        if drift > self.target_still_m:
+        if drift > self.opts.target_still_m:
             return f"target moves {drift * 100:.1f} cm"
         return ""

@@ -6,7 +6,7 @@
 2. Grasp frames: y = closing axis, origin at the midpoint, z (approach) sampled at ``approach_angles``
    angles around y; approaches pointing up in the world (from below the table) are dropped.
 3. Score = antipodality + approach from above (weighted) + closeness of the grasp to the object's centre.
-4. Filter with the gripper's spheres (``gripper["spheres"]``, [x, y, z, r] in the grasp frame, the hand
+4. Filter with the gripper's spheres (``gripper.spheres``, [x, y, z, r] in the grasp frame, the hand
    fully open): at the initial object pose no sphere may go below the table (z < r), into the target or
    into the object itself; at every planned ``final_poses`` (K x 4 x 4 world poses of the object) no sphere
    may come within its radius of the target.
@@ -16,15 +16,16 @@ dense surface sample in a KD-tree with the sample's face normal for the inside/o
 """
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
 from registry import se3
-from registry.artifacts import Grasp, Mesh
+from registry.artifacts import Grasp, GripperSpec, Mesh
 from registry.contracts import GraspPlugin
+from registry.options import check
 
 
 # ----------------------------------------------------------------------------------------------- geometry
@@ -123,33 +124,54 @@ class AntipodalGrasp(GraspPlugin):
 
     version = "1"
 
-    def __init__(self, n_samples: int = 400, friction_cone_deg: float = 20.0, approach_angles: int = 8,
-                 seed: int = 0, standoff: float = 0.0, width_margin: float = 0.01, min_width: float = 0.005,
-                 max_up_deg: float = 0.0, w_antipodal: float = 1.0, w_top: float = 0.5,
-                 w_centre: float = 0.5, table_z: float = 0.0, clearance: float = 0.0,
-                 max_grasps: int = 64, w_com: float = 1.0, max_com_offset: float = 0.04,
-                 approach_path: tuple = (0.05, 0.10), **options: Any):
-        super().__init__(n_samples=n_samples, friction_cone_deg=friction_cone_deg,
-                         approach_angles=approach_angles, seed=seed, standoff=standoff,
-                         width_margin=width_margin, min_width=min_width, max_up_deg=max_up_deg,
-                         w_antipodal=w_antipodal, w_top=w_top, w_centre=w_centre, table_z=table_z,
-                         clearance=clearance, max_grasps=max_grasps, w_com=w_com,
-                         max_com_offset=max_com_offset, approach_path=list(approach_path), **options)
-        self.n_samples = int(n_samples)
-        self.cone = np.deg2rad(float(friction_cone_deg))
-        self.n_angles = int(approach_angles)
-        self.seed = int(seed)
-        self.standoff = float(standoff)  # move the grasp origin this far back along -z (deeper = negative)
-        self.width_margin = float(width_margin)
-        self.min_width = float(min_width)
-        self.max_up = np.deg2rad(float(max_up_deg))  # approach z may point at most this much above horizontal
-        self.w = (float(w_antipodal), float(w_top), float(w_centre))
-        self.table_z = float(table_z)
-        self.clearance = float(clearance)
-        self.max_grasps = int(max_grasps)
+    @dataclass(frozen=True)
+    class Options:
+        n_samples: int = 1000  # surface points (each casts one ray along -normal)
+        friction_cone_deg: float = 20.0  # half-angle: both normals within this of the closing axis
+        approach_angles: int = 8  # approach directions sampled around the closing axis
+        seed: int = 0
+        standoff: float = 0.0  # grasp origin moved back along -z (m); negative = deeper
+        width_margin: float = 0.01  # width < max_opening - margin
+        min_width: float = 0.005
+        max_up_deg: float = 0.0  # the approach z may not point above horizontal (never from below the table)
+        w_antipodal: float = 1.0  # score weights
+        w_top: float = 0.5
+        w_centre: float = 0.5
+        table_z: float = 0.0
+        clearance: float = 0.0  # extra margin added to every sphere radius (m)
+        max_grasps: int = 64
+        w_com: float = 1.0  # score for a closing axis through the centre of mass (no twist in the hand)
+        max_com_offset: float = 0.04  # m; farther and gravity twists the object about the fingers
+        approach_path: tuple[float, ...] = (0.05, 0.10)  # m back along the approach: the way in must be clear
+
+        def __post_init__(self):
+            check(self.n_samples > 0, "n_samples", f"must be > 0, got {self.n_samples}")
+            check(0 < self.friction_cone_deg < 90, "friction_cone_deg",
+                  f"must be in (0, 90), got {self.friction_cone_deg}")
+            check(self.approach_angles > 0, "approach_angles", f"must be > 0, got {self.approach_angles}")
+            for k in ("width_margin", "min_width", "clearance", "max_com_offset"):
+                check(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
+            check(self.max_grasps > 0, "max_grasps", f"must be > 0, got {self.max_grasps}")
+            check(all(d >= 0 for d in self.approach_path), "approach_path", "distances must be >= 0")
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        o = self.opts
+        self.n_samples = o.n_samples
+        self.cone = np.deg2rad(o.friction_cone_deg)
+        self.n_angles = o.approach_angles
+        self.seed = o.seed
+        self.standoff = o.standoff  # move the grasp origin this far back along -z (deeper = negative)
+        self.width_margin = o.width_margin
+        self.min_width = o.min_width  # raised to the gripper's own minimum in ``propose``
+        self.max_up = np.deg2rad(o.max_up_deg)  # approach z may point at most this much above horizontal
+        self.w = (o.w_antipodal, o.w_top, o.w_centre)
+        self.table_z = o.table_z
+        self.clearance = o.clearance
+        self.max_grasps = o.max_grasps
         # the closing axis should pass near the centre of mass, or gravity twists the object in the hand
-        self.w_com, self.max_com_offset = float(w_com), float(max_com_offset)
-        self.approach_path = [float(d) for d in approach_path]  # the hand's way in, checked at the start
+        self.w_com, self.max_com_offset = o.w_com, o.max_com_offset
+        self.approach_path = list(o.approach_path)  # the hand's way in, checked at the start
         self.last_stats: dict[str, int] = {}
 
     # -- step 1: antipodal pairs in the object frame
@@ -178,11 +200,11 @@ class AntipodalGrasp(GraspPlugin):
 
     # -- the contract
     def propose(self, mesh: Mesh, T_world_obj: np.ndarray, target_mesh: Mesh, T_world_target: np.ndarray,
-                final_poses: np.ndarray, gripper: dict) -> list[Grasp]:
+                final_poses: np.ndarray, gripper: GripperSpec) -> list[Grasp]:
         T_world_obj = np.asarray(T_world_obj, float)
-        spheres = np.asarray(gripper.get("spheres", np.zeros((0, 4))), float).reshape(-1, 4)
-        max_open = float(gripper.get("max_opening", 0.08))
-        self.min_width = max(self.min_width, float(gripper.get("min_width", 0.0)))
+        spheres = np.asarray(gripper.spheres, float).reshape(-1, 4)
+        max_open = float(gripper.max_opening)
+        self.min_width = max(self.min_width, float(gripper.min_width))
         tm = _oriented(mesh)
         stats = {}
         p1, p2, axis, width, quality = self.antipodal_pairs(tm, max_open - self.width_margin)

@@ -5,6 +5,7 @@ import numpy as np
 
 from registry.artifacts import Video
 from registry.contracts import InterpolatorPlugin
+from registry.options import NoOptions
 
 
 def crossfade(frames: np.ndarray, factor: int) -> np.ndarray:
@@ -21,6 +22,7 @@ def crossfade(frames: np.ndarray, factor: int) -> np.ndarray:
 
 class LinearInterpolator(InterpolatorPlugin):
     version = "1"
+    Options = NoOptions
 
     def interpolate(self, video: Video, factor: int) -> Video:
         if factor < 1:

@@ -6,13 +6,13 @@ import numpy as np
 from plugins.sim import objects
 from registry.artifacts import Capture, Masks, Mesh
 from registry.contracts import MeshPlugin
+from registry.options import NoOptions
 
 
 class SimMesh(MeshPlugin):
     version = "1"
 
-    def __init__(self, **kw):
-        super().__init__(**kw)
+    Options = NoOptions
 
     def reconstruct(self, capture: Capture, masks: Masks | None, name: str) -> Mesh:
         task = (capture.truth or {}).get("task")
@@ -24,5 +24,5 @@ class SimMesh(MeshPlugin):
                 m = objects.mesh(obj)
                 return Mesh(name=obj["name"], vertices=np.asarray(m.vertices, dtype=np.float64),
                             faces=np.asarray(m.faces, dtype=np.int64))
-        raise KeyError(f"mesh=sim: no object '{name}' in task '{task.get('name')}' "
+        raise KeyError(f"mesh=sim: no object '{name}' in task '{task['name']}' "
                        f"(known: {task['grasp']['name']}, {task['target']['name']})")

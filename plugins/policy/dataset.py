@@ -12,10 +12,14 @@ Poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]``. Observations follow ``registr
 (qw >= 0, exactly what a runner computes at run time); every other quaternion of a sample (older
 observations and all actions) is flipped into the hemisphere of the current observation's, so the
 regression target is a continuous function of the observation even across the qw = 0 seam.
+
+Training draws batches from the samples (``batches``: every sample once per pass, in fresh random
+order) with SPOT's pose noise on the observations (``augment_obs``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -97,3 +101,54 @@ def build_samples(demos: list[Demo], horizon: int = 4, n_obs_steps: int = 1) -> 
     return PolicySamples(
         obs=np.stack(obs), actions=np.stack(act), progress=np.asarray(prog), demo_index=np.asarray(idx)
     )
+
+
+# ---------------------------------------------------------------------------------------------------
+# training batches
+# ---------------------------------------------------------------------------------------------------
+def augment_obs(obs: np.ndarray, actions: np.ndarray, rng: np.random.Generator, rot_deg: float,
+                trans: float) -> tuple[np.ndarray, np.ndarray]:
+    """SPOT's pose noise on the observations: a rotation about a random axis by up to ``rot_deg``
+    and a translation of up to ``trans`` per axis, the same for all obs steps of a sample. The current
+    obs is put back to qw >= 0 and every other quaternion re-aligned to its hemisphere."""
+    obs, actions = obs.copy(), actions.copy()
+    B, n, _ = obs.shape
+    if rot_deg > 0:
+        axis = rng.normal(size=(B, 3))
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        angle = np.radians(rot_deg) * rng.uniform(size=(B, 1))
+        noise = Rotation.from_rotvec(np.repeat(axis * angle, n, axis=0))
+        q = (noise * Rotation.from_quat(obs[..., 3:].reshape(-1, 4))).as_quat()
+        obs[..., 3:] = q.reshape(B, n, 4)
+    if trans > 0:
+        obs[..., :3] += rng.uniform(-trans, trans, size=(B, 1, 3))
+    ref = obs[:, -1:, 3:]
+    ref = ref * np.where(ref[..., 3:] < 0, -1.0, 1.0)
+    obs[..., 3:] = align_hemisphere(obs[..., 3:], ref)
+    actions[..., 3:] = align_hemisphere(actions[..., 3:], ref)
+    return obs, actions
+
+
+class IndexBatches:
+    """Indices in batches, cycling through fresh permutations (every sample once per pass)."""
+
+    def __init__(self, n: int, batch_size: int, rng: np.random.Generator):
+        self.n, self.batch_size, self.rng = n, batch_size, rng
+        self.queue = np.empty(0, dtype=np.int64)
+
+    def next(self) -> np.ndarray:
+        while len(self.queue) < self.batch_size:
+            self.queue = np.concatenate([self.queue, self.rng.permutation(self.n)])
+        out, self.queue = self.queue[: self.batch_size], self.queue[self.batch_size:]
+        return out
+
+
+def batches(data: PolicySamples, batch_size: int, rng: np.random.Generator, rot_deg: float = 0.0,
+            trans: float = 0.0) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Endless ``(obs, actions, progress)`` training batches, the observations augmented; one ``rng``
+    draws both the order and the noise (the order of a batch first, then its noise)."""
+    index = IndexBatches(len(data), batch_size, rng)
+    while True:
+        idx = index.next()
+        obs, act = augment_obs(data.obs[idx], data.actions[idx], rng, rot_deg, trans)
+        yield obs, act, data.progress[idx]

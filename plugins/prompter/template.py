@@ -9,12 +9,14 @@ not touch the image border (background surfaces do).
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 
 import numpy as np
 
 from plugins.common.palette import PALETTE, colour_blobs
 from registry.artifacts import Prompts
 from registry.contracts import PrompterPlugin
+from registry.options import check
 
 _PREPS = ["on top of", "next to", "into", "onto", "under", "inside", "over", "in", "on", "beside"]
 _COLOURS = "|".join(PALETTE)
@@ -116,11 +118,17 @@ def extract_entities(extended: str) -> tuple[str, str]:
 class TemplatePrompter(PrompterPlugin):
     version = "1"
 
-    def __init__(self, strings: int = 4, grasp_type: str | None = None, target_type: str | None = None, **kw):
-        super().__init__(strings=strings, grasp_type=grasp_type, target_type=target_type, **kw)
-        self.strings = strings
-        self.grasp_type = grasp_type  # for prompts that name the content, not the vessel ("pour water")
-        self.target_type = target_type
+    @dataclass(frozen=True)
+    class Options:
+        strings: int = 4  # puppet strings the extended prompt describes
+        grasp_type: str | None = None  # for prompts that name the content, not the vessel ("pour water")
+        target_type: str | None = None
+
+        def __post_init__(self):
+            check(self.strings >= 1, "strings", f"must be >= 1, got {self.strings}")
+            for k in ("grasp_type", "target_type"):
+                v = getattr(self, k)
+                check(v is None or bool(v.strip()), k, "must not be empty (null: read it from the prompt)")
 
     def expand(self, base_prompt: str, images: list[np.ndarray]) -> Prompts:
         parts = parse_base_prompt(base_prompt)
@@ -130,8 +138,8 @@ class TemplatePrompter(PrompterPlugin):
         if gc is None or tc is None:
             raise PromptError(f"prompter: cannot tell the colours of the objects in '{base_prompt}' "
                               "from the images (is the grasped object moved between them?)")
-        grasp = f"{gc} {self.grasp_type or _VESSELS.get(parts['grasp'], parts['grasp'])}"
-        target = f"{tc} {self.target_type or parts['target']}"
-        extended = extend(grasp, target, parts["verb"], parts["prep"], self.strings)
+        grasp = f"{gc} {self.opts.grasp_type or _VESSELS.get(parts['grasp'], parts['grasp'])}"
+        target = f"{tc} {self.opts.target_type or parts['target']}"
+        extended = extend(grasp, target, parts["verb"], parts["prep"], self.opts.strings)
         g, t = extract_entities(extended)
         return Prompts(base=base_prompt, extended=extended, grasp=g, target=t)

@@ -2,7 +2,7 @@
 
 Each takes ``step``: a callable that advances the simulation by one physics step (the scene owner provides
 it, so these functions depend on no particular world class), and ``dt``, the physics time step (default:
-``handle.model.opt.timestep`` when the handle has a MuJoCo model).
+``handle.timestep``). They use the ``RobotHandle`` contract only, so they drive any robot plugin.
 
     targets  q0 ──min-jerk──► q_goal          (duration)     then hold q_goal until settled or timeout
     ee path  T_start ──straight line + slerp──► T_goal: IK at n waypoints (all solved before moving)
@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from registry import se3
+from registry.contracts import RobotHandle
 
 
 def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
@@ -31,22 +32,17 @@ def _paced(duration: float, travel: float, max_speed: float | None) -> float:
     return max(duration, travel / max_speed) if max_speed else duration
 
 
-def _dt(handle, dt: float | None) -> float:
-    if dt is not None:
-        return float(dt)
-    model = getattr(handle, "model", None)
-    return float(model.opt.timestep) if model is not None else 0.002
+def _dt(handle: RobotHandle, dt: float | None) -> float:
+    return float(handle.timestep if dt is None else dt)
 
 
 def settle(step: Callable[[], None], handle, q_goal: np.ndarray | None = None, tol: float = 2e-3,
            vel_tol: float = 2e-2, timeout: float = 1.0, dt: float | None = None) -> bool:
     """Step until the arm is within ``tol`` (rad) of ``q_goal`` and slower than ``vel_tol`` (rad/s)."""
     dt = _dt(handle, dt)
-    qg = handle.target() if q_goal is None and hasattr(handle, "target") else q_goal
+    qg = handle.target() if q_goal is None else q_goal
     for _ in range(max(1, int(round(timeout / dt)))):
-        q = handle.q()
-        qd = handle.qd() if hasattr(handle, "qd") else np.zeros_like(q)
-        if (qg is None or np.max(np.abs(q - qg)) < tol) and np.max(np.abs(qd)) < vel_tol:
+        if np.max(np.abs(handle.q() - qg)) < tol and np.max(np.abs(handle.qd())) < vel_tol:
             return True
         step()
     return False

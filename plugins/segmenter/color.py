@@ -7,12 +7,15 @@ suppression the seed needs); per prompt, the largest blob of its colour is kept,
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
 from plugins.common.palette import PALETTE, name_pixels, split_name
 from registry.artifacts import Masks, Video
 from registry.contracts import SegmenterPlugin
+from registry.options import check
 
 
 def _main_blob(mask: np.ndarray, min_area: int, join_px: int) -> tuple[np.ndarray, float]:
@@ -36,23 +39,30 @@ def _main_blob(mask: np.ndarray, min_area: int, join_px: int) -> tuple[np.ndarra
 class ColorSegmenter(SegmenterPlugin):
     version = "1"
 
-    def __init__(self, min_area: int = 80, join_px: int = 4, close_px: int = 2, **kw):
-        super().__init__(min_area=min_area, join_px=join_px, close_px=close_px, **kw)
-        self.min_area, self.join_px, self.close_px = min_area, join_px, close_px
+    @dataclass(frozen=True)
+    class Options:
+        min_area: int = 80  # pixels; smaller blobs are noise
+        join_px: int = 4  # blobs this close to the main one belong to the same object (split by a string)
+        close_px: int = 2  # morphological closing radius
+
+        def __post_init__(self):
+            for k in ("min_area", "join_px", "close_px"):
+                check(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
 
     def segment(self, video: Video, prompts: list[str]) -> Masks:
+        o = self.opts
         frames = video.frames
         colours = [PALETTE.index(split_name(p)[0]) for p in prompts]
         T, H, W = frames.shape[:3]
         index = np.zeros((T, H, W), dtype=np.uint8)
         scores = np.zeros((T, len(prompts)), dtype=np.float32)
-        kernel = np.ones((2 * self.close_px + 1,) * 2, np.uint8)
+        kernel = np.ones((2 * o.close_px + 1,) * 2, np.uint8)
         for t in range(T):
             names = name_pixels(frames[t])
             for i, c in enumerate(colours):
                 raw = names == c
-                if self.close_px:
+                if o.close_px:
                     raw = cv2.morphologyEx(raw.astype(np.uint8), cv2.MORPH_CLOSE, kernel) > 0
-                mask, scores[t, i] = _main_blob(raw & (index[t] == 0), self.min_area, self.join_px)
+                mask, scores[t, i] = _main_blob(raw & (index[t] == 0), o.min_area, o.join_px)
                 index[t][mask] = i + 1
         return Masks(labels=list(prompts), index=index, scores=scores)

@@ -11,6 +11,7 @@ import numpy as np
 from plugins.sim.replay import frame_states, replay_world, require_truth
 from registry.artifacts import Masks, Video
 from registry.contracts import SegmenterPlugin
+from registry.options import NoOptions
 
 
 def truth_masks(video: Video, labels: list[str]) -> Masks:
@@ -36,8 +37,7 @@ def truth_masks(video: Video, labels: list[str]) -> Masks:
 class SimSegmenter(SegmenterPlugin):
     version = "1"
 
-    def __init__(self, **kw):
-        super().__init__(**kw)
+    Options = NoOptions
 
     def segment(self, video: Video, prompts: list[str]) -> Masks:
         if not isinstance(video, Video) or not video.truth or "task" not in video.truth:

@@ -19,6 +19,8 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from registry.options import did_you_mean
+
 # The seed's basic colours as RGBA, chosen so the shared palette namer (plugins.common.palette) names
 # each rendered colour back correctly under the world's lighting.
 COLORS: dict[str, tuple[float, float, float, float]] = {
@@ -40,7 +42,7 @@ def rgba(color: str | tuple | list) -> np.ndarray:
     """RGBA (float, 0..1) of a basic colour name, or of an explicit 3/4-tuple."""
     if isinstance(color, str):
         if color not in COLORS:
-            raise ValueError(f"unknown colour '{color}'; known: {', '.join(COLORS)}")
+            raise ValueError(f"unknown colour '{color}'{did_you_mean(color, COLORS)} (known: {', '.join(COLORS)})")
         return np.array(COLORS[color], dtype=float)
     c = np.asarray(color, dtype=float)
     return np.append(c, 1.0) if c.size == 3 else c
@@ -339,7 +341,7 @@ def parts(obj: dict) -> list[Part]:
     """Convex parts of a task object (``{"type", "dims", ...}``), in the object frame."""
     kind = obj["type"]
     if kind not in BUILDERS:
-        raise ValueError(f"unknown object type '{kind}'; known: {', '.join(BUILDERS)}")
+        raise ValueError(f"unknown object type '{kind}'{did_you_mean(kind, BUILDERS)} (known: {', '.join(BUILDERS)})")
     return BUILDERS[kind](dict(obj.get("dims") or {}))
 
 

@@ -24,16 +24,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from plugins.robot.motion import min_jerk
 from plugins.sim import objects
-from plugins.sim.world import goal_pose
+from plugins.sim.task import goal_pose, load_task
 from registry import se3
 
 FAILURES = ("jump", "stops_short", "wrong_final_pose", "target_drift", "morph")
-
-
-def min_jerk(s):
-    s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s ** 2)
 
 
 def peak_clearance(task: dict) -> float:
@@ -48,10 +44,10 @@ def _upright_yaw(R: np.ndarray) -> float:
 def puppet_path(T_world_start: np.ndarray, T_world_target: np.ndarray, task: dict, rng: np.random.Generator,
                 n_frames: int = 81, fps: float = 16.0) -> tuple[np.ndarray, dict]:
     """Poses (n_frames x 4 x 4, world) of the grasped object along one randomised puppet path."""
+    task = load_task(task, require_success=False)
     rng = rng if rng is not None else np.random.default_rng()
     T = (n_frames - 1) / fps
     times = np.arange(n_frames) / fps
-    fa = task.get("final_action") or {"type": "set_down", "via": task["goal"]["xyz"]}
     G_t = goal_pose(task)
     T_world_goal = T_world_target @ G_t
     via_t = via_pose(task)
@@ -104,34 +100,36 @@ def puppet_path(T_world_start: np.ndarray, T_world_target: np.ndarray, task: dic
         "peak": float(peak),
         "T_world_via": T_world_via,
         "T_world_goal": T_world_goal,
-        "final_action": fa.get("type", "set_down"),
+        "final_action": task["final_action"]["type"],
     }
     return poses, info
 
 
 def _tilt(fa: dict, s: float) -> np.ndarray:
     """The object-frame rotation by ``s`` x ``angle_deg`` about ``axis`` through ``pivot``."""
-    axis = np.asarray(fa.get("axis", (0.0, 1.0, 0.0)), dtype=float)
-    pivot = np.asarray(fa.get("pivot", (0.0, 0.0, 0.0)), dtype=float)
+    axis = np.asarray(fa["axis"], dtype=float)
+    pivot = np.asarray(fa["pivot"], dtype=float)
     R = Rotation.from_rotvec(axis / np.linalg.norm(axis) * np.deg2rad(float(fa["angle_deg"])) * s)
     return se3.trans(*pivot) @ se3.make(R, np.zeros(3)) @ se3.trans(*(-pivot))
 
 
 def via_pose(task: dict) -> np.ndarray:
     """``T_target_grasp`` where the transport ends and the final action begins."""
-    fa = task.get("final_action") or {}
+    task = load_task(task, require_success=False)
+    fa = task["final_action"]
     G_t = goal_pose(task)
-    if fa.get("type") == "tilt":
+    if fa["type"] == "tilt":
         return G_t @ _tilt(fa, -1.0)
     via_t = G_t.copy()
-    via_t[:3, 3] = np.asarray(fa.get("via", G_t[:3, 3]), dtype=float)
+    via_t[:3, 3] = np.asarray(fa["via"], dtype=float)
     return via_t
 
 
 def final_motion(task: dict):
     """``u -> T_target_grasp`` (u in [0, 1]) of the task's final action, from the via to the goal pose."""
-    fa = task.get("final_action") or {}
-    kind = fa.get("type", "set_down")
+    task = load_task(task, require_success=False)
+    fa = task["final_action"]
+    kind = fa["type"]
     G_t, via_t = goal_pose(task), via_pose(task)
     if kind == "set_down":
         def f(u):
@@ -146,13 +144,9 @@ def final_motion(task: dict):
     elif kind == "tilt":
         def f(u):
             return via_t @ _tilt(fa, float(min_jerk(u)))
-    else:
-        raise ValueError(f"unknown final action '{kind}' in task '{task.get('name')}'; "
-                         f"known: {', '.join(FINAL_ACTIONS)}")
+    else:  # pragma: no cover - load_task refuses it
+        raise ValueError(f"unknown final action '{kind}' in task '{task['name']}'")
     return f
-
-
-FINAL_ACTIONS = ("set_down", "slide_in", "tilt")
 
 
 def _arc_fraction(poses: np.ndarray) -> np.ndarray:
@@ -212,7 +206,7 @@ def inject_failure(poses: dict[str, np.ndarray], kind: str, rng: np.random.Gener
         k = int(rng.integers(lo, max(hi, lo + 1)))
         rec: dict = {"start": k}
         if rng.uniform() < 0.5:
-            own = (task or {}).get("grasp", {}).get("color")
+            own = load_task(task, require_success=False)["grasp"]["color"] if task is not None else None
             names = [c for c in objects.COLORS if c not in ("black", own)]
             c = names[int(rng.integers(len(names)))]
             rec.update(color=c, rgba=list(objects.rgba(c)))

@@ -16,6 +16,7 @@ from collections import OrderedDict
 import numpy as np
 
 from plugins.sim.puppet import morph_effects
+from plugins.sim.task import load_task
 from plugins.sim.world import SimWorld
 from registry import se3
 from registry.artifacts import Video
@@ -24,27 +25,17 @@ _CACHE: "OrderedDict[tuple, SimWorld]" = OrderedDict()
 _CACHE_LOCK = threading.Lock()
 
 
-def plain(task) -> dict:
-    """A plain-dict copy of a task (accepts OmegaConf configs)."""
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(task, DictConfig):
-            return OmegaConf.to_container(task, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return json.loads(json.dumps(task, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
-
-
 def cached_world(task: dict, height: int = 480, width: int = 640) -> SimWorld:
-    """A world for ``task`` reused per thread (a world's state is not shared between threads)."""
-    key = (json.dumps(plain(task), sort_keys=True), int(height), int(width), threading.get_ident())
+    """A world for ``task`` (raw or loaded) reused per thread (a world's state is not shared between
+    threads)."""
+    task = load_task(task, require_success=False)
+    key = (json.dumps(task, sort_keys=True), int(height), int(width), threading.get_ident())
     with _CACHE_LOCK:
         w = _CACHE.get(key)
         if w is not None:
             _CACHE.move_to_end(key)
             return w
-    w = SimWorld(plain(task), height=height, width=width)
+    w = SimWorld(task, height=height, width=width)
     with _CACHE_LOCK:
         _CACHE[key] = w
         while len(_CACHE) > 8:

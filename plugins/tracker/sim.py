@@ -2,6 +2,8 @@
 at the video's own frame times, with small noise."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -9,32 +11,41 @@ from plugins.sim.replay import frame_states, require_truth
 from registry import se3
 from registry.artifacts import Camera, DepthVideo, Masks, Mesh, PoseTrack, Video
 from registry.contracts import TrackerPlugin
+from registry.options import check
 
 
 class SimTracker(TrackerPlugin):
     version = "1"
 
-    def __init__(self, noise_t: float = 0.002, noise_r_deg: float = 1.0, seed: int = 0, **kw):
-        super().__init__(noise_t=noise_t, noise_r_deg=noise_r_deg, seed=seed, **kw)
-        self.noise_t, self.noise_r, self.seed = float(noise_t), np.deg2rad(float(noise_r_deg)), int(seed)
+    @dataclass(frozen=True)
+    class Options:
+        noise_t: float = 0.002  # metres (norm std of the translation noise)
+        noise_r_deg: float = 1.0  # degrees (norm std of the rotation noise)
+        seed: int = 0
+
+        def __post_init__(self):
+            check(self.noise_t >= 0, "noise_t", f"must be >= 0, got {self.noise_t}")
+            check(self.noise_r_deg >= 0, "noise_r_deg", f"must be >= 0, got {self.noise_r_deg}")
 
     def track(self, video: Video, depth: DepthVideo | None, masks: Masks | None, meshes: dict[str, Mesh] | None,
               camera: Camera | None) -> PoseTrack:
         tr = require_truth(video, "tracker=sim")
+        o = self.opts
+        noise_r = np.deg2rad(o.noise_r_deg)
         T_world_cam = (camera.T_world_cam if camera is not None and camera.T_world_cam is not None
                        else np.asarray(tr["T_world_cam"]))
         T_cam_world = se3.inv(np.asarray(T_world_cam, dtype=float))
         _, g, tg, _ = frame_states(video)
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, int(video.scene), int(tr.get("seed", 0))]))
+        rng = np.random.default_rng(np.random.SeedSequence([o.seed, int(video.scene), int(tr.get("seed", 0))]))
         task = tr["task"]
         poses, valid = {}, {}
         for role, track in (("grasp", g), ("target", tg)):
             P = T_cam_world[None] @ track
             n = len(P)
             # noise about the object's own origin: rotation left-composed, translation added
-            Rn = Rotation.from_rotvec(rng.normal(scale=self.noise_r / np.sqrt(3), size=(n, 3))).as_matrix()
+            Rn = Rotation.from_rotvec(rng.normal(scale=noise_r / np.sqrt(3), size=(n, 3))).as_matrix()
             P[:, :3, :3] = Rn @ P[:, :3, :3]
-            P[:, :3, 3] += rng.normal(scale=self.noise_t / np.sqrt(3), size=(n, 3))
+            P[:, :3, 3] += rng.normal(scale=o.noise_t / np.sqrt(3), size=(n, 3))
             name = task[role]["name"]
             poses[name] = P
             valid[name] = np.ones(n, dtype=bool)

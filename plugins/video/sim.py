@@ -8,15 +8,19 @@ still, during the attach phase.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
 from plugins.sim import objects
 from plugins.sim.puppet import FAILURES, inject_failure, morph_effects, puppet_path
-from plugins.sim.replay import cached_world, plain
-from plugins.sim.world import sample_scenes, target_pose
+from plugins.sim.replay import cached_world
+from plugins.sim.scenes import sample_scenes
+from plugins.sim.task import load_task, target_pose
 from registry.artifacts import Capture, Prompts, Video
 from registry.contracts import VideoPlugin
+from registry.options import check
 
 STRING_RGBA = np.array([0.9, 0.9, 0.85, 0.55], dtype=np.float32)
 
@@ -44,18 +48,26 @@ def string_segments(T_world_obj: np.ndarray, anchors: np.ndarray, tops: np.ndarr
 class SimVideo(VideoPlugin):
     version = "1"
 
-    def __init__(self, n_frames: int = 81, fps: float = 16.0, failure_rate: float = 0.15, string_count: int = 4,
-                 string_radius: float = 0.0015, **kw):
-        super().__init__(n_frames=n_frames, fps=fps, failure_rate=failure_rate, string_count=string_count,
-                         string_radius=string_radius, **kw)
-        self.n_frames, self.fps = int(n_frames), float(fps)
-        self.failure_rate, self.string_count = float(failure_rate), int(string_count)
-        self.string_radius = float(string_radius)
+    @dataclass(frozen=True)
+    class Options:
+        n_frames: int = 81
+        fps: float = 16.0
+        failure_rate: float = 0.15  # share of videos with an injected, labelled failure
+        string_count: int = 4
+        string_radius: float = 0.0015  # metres
+
+        def __post_init__(self):
+            check(self.n_frames >= 2, "n_frames", f"must be >= 2, got {self.n_frames}")
+            check(self.fps > 0, "fps", f"must be > 0, got {self.fps}")
+            check(0.0 <= self.failure_rate <= 1.0, "failure_rate", f"must be in [0, 1], got {self.failure_rate}")
+            check(self.string_count >= 1, "string_count", f"must be >= 1, got {self.string_count}")
+            check(self.string_radius > 0, "string_radius", f"must be > 0, got {self.string_radius}")
 
     def generate(self, capture: Capture, scene: int, prompts: Prompts, task: dict, seed: int,
                  failure: str | None = None) -> Video:
         """``failure`` forces a failure kind ("" for none); by default one is drawn at ``failure_rate``."""
-        task = plain(task)
+        o = self.opts
+        task = load_task(task, require_success=False)
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(scene)]))
         ct = capture.truth or {}
         T_start = (np.asarray(ct["T_world_grasp"][scene]) if "T_world_grasp" in ct
@@ -64,19 +76,19 @@ class SimVideo(VideoPlugin):
         H, W = capture.camera.height, capture.camera.width
         world = cached_world(task, H, W)
 
-        grasp, info = puppet_path(T_start, T_target, task, rng, self.n_frames, self.fps)
-        poses = {"grasp": grasp, "target": np.repeat(T_target[None], self.n_frames, axis=0)}
-        draw = rng.uniform() < self.failure_rate
+        grasp, info = puppet_path(T_start, T_target, task, rng, o.n_frames, o.fps)
+        poses = {"grasp": grasp, "target": np.repeat(T_target[None], o.n_frames, axis=0)}
+        draw = rng.uniform() < o.failure_rate
         kind = failure if failure is not None else (FAILURES[int(rng.integers(len(FAILURES)))] if draw else "")
         finfo: dict = {}
         if kind:
             poses, finfo = inject_failure(poses, kind, rng, task)
 
-        anchors = objects.anchors(task["grasp"], self.string_count)
-        spread = rng.normal(scale=0.05, size=(self.string_count, 2))
-        times = np.arange(self.n_frames) / self.fps
+        anchors = objects.anchors(task["grasp"], o.string_count)
+        spread = rng.normal(scale=0.05, size=(o.string_count, 2))
+        times = np.arange(o.n_frames) / o.fps
         t_attach = info["phases"]["attach"][1]
-        frames = np.empty((self.n_frames, H, W, 3), dtype=np.uint8)
+        frames = np.empty((o.n_frames, H, W, 3), dtype=np.uint8)
         for k, t in enumerate(times):
             Tg = poses["grasp"][k]
             world.set_pose("target", poses["target"][k])
@@ -85,20 +97,20 @@ class SimVideo(VideoPlugin):
             scale = (eff or {}).get("scale") or 1.0
             c = Tg[:3, 3]
             tops = np.column_stack([c[0] + spread[:, 0], c[1] + spread[:, 1],
-                                    np.full(self.string_count, c[2] + 1.8)])
+                                    np.full(o.string_count, c[2] + 1.8)])
             # the strings come down from just above the frame while the object is still
             lower = 0.75 + 0.25 * float(np.clip(t / (0.85 * t_attach), 0.0, 1.0))
             segs = string_segments(Tg, anchors, tops, lower, scale)
 
             def decorate(scn, segs=segs):
                 for a, b in segs:
-                    add_capsule(scn, a, b, self.string_radius)
+                    add_capsule(scn, a, b, o.string_radius)
 
             frames[k] = world.render_rgb(decorate=decorate, effects=eff)
         truth = {
-            "fps": self.fps, "times": times, "poses": poses, "T_world_cam": world.T_world_cam.copy(),
+            "fps": o.fps, "times": times, "poses": poses, "T_world_cam": world.T_world_cam.copy(),
             "failure": kind, "failure_info": finfo, "scene": int(scene), "task": task,
             "phases": info["phases"], "peak": info["peak"], "T_world_goal": info["T_world_goal"],
             "width": W, "height": H, "seed": int(seed),
         }
-        return Video(frames=frames, fps=self.fps, scene=int(scene), truth=truth)
+        return Video(frames=frames, fps=o.fps, scene=int(scene), truth=truth)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-TINY = ["task=place", "robot=panda", "capture.n_scenes=4", "eval.episodes=2", "eval.max_steps=25",
+TINY = ["task=place", "robot=panda", "capture.n_scenes=4", "eval.episodes=2", "evaluator.max_steps=25",
         "policy.train_steps=300", "policy.warmup_steps=50", "policy.batch_size=32", "video.failure_rate=0.0",
         "eval.record_video=true"]
 
@@ -26,13 +26,15 @@ def _extra_plugin(root: Path) -> Path:
         from registry.artifacts import FilterVerdict
         from registry.contracts import FilterPlugin
 
+        from dataclasses import dataclass
+
         class EveryOther(FilterPlugin):
-            def __init__(self, keep_first=True, **kw):
-                super().__init__(keep_first=keep_first, **kw)
-                self.keep_first = keep_first
+            @dataclass(frozen=True)
+            class Options:
+                keep_first: bool = True
 
             def judge(self, demos, tracks, task):
-                keep = [(i % 2 == 0) == self.keep_first for i in range(len(demos))]
+                keep = [(i % 2 == 0) == self.opts.keep_first for i in range(len(demos))]
                 return FilterVerdict(keep, ["" if k else "every_other: odd scene" for k in keep])
     """))
     (root / "pyproject.toml").write_text(textwrap.dedent("""
@@ -118,7 +120,7 @@ def test_killed_run_resumes_then_cached_rerun_then_policy_change(workdir):
     assert reseed.returncode == 0, reseed.stderr[-4000:]
     table = _table(reseed.stdout)
     recomputed = {node for node, (n, h) in table.items() if h < n}
-    assert recomputed == {"policy", "evaluate"}, table
+    assert recomputed == {"policy", "evaluator"}, table
 
 
 def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
@@ -133,7 +135,14 @@ def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
     (["tracker=icpp"], "unknown tracker plugin 'icpp'"),
     (["task=plac"], "unknown task 'plac'"),
     (["policy.seed=="], "malformed override"),
-    (["robot.description=robots/nowhere/arm.urdf"], "description file not found"),
+    (["robot.description=robots/nowhere/arm.urdf"], "robot.description: file not found"),
+    (["policy.horizon=abc"], "policy.horizon: expected an integer"),
+    (["policy.train_steps=0"], "policy.train_steps"),
+    (["eval.episodes=-3"], "eval.episodes: must be >= 1"),
+    (["capture.n_scenes=1"], "capture.n_scenes"),
+    (["task.prompt="], "prompt"),
+    (["+task.succes.xy_tol=0.01"], "succes"),
+    (["grasp.n_sampels=5"], "grasp.n_sampels: not an option of grasp plugin 'antipodal'; did you mean 'n_samples'?"),
 ])
 def test_bad_command_lines_fail_with_one_line(workdir, args, expect):
     root, env = workdir

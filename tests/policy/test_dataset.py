@@ -2,9 +2,11 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from plugins.policy.dataset import align_hemisphere, build_samples, demo_keyframes, keyframe_indices
+from plugins.policy.dataset import (
+    align_hemisphere, augment_obs, batches, build_samples, demo_keyframes, keyframe_indices,
+)
+from plugins.policy.ema import EMA
 from plugins.policy.normalizer import PoseNormalizer
-from plugins.policy.spot import EMA, augment_obs
 from plugins.policy.unet1d import ConditionalUnet1D, ShortConv1d
 from registry.artifacts import Demo
 from registry.se3 import make, to_pose7
@@ -73,6 +75,16 @@ def test_augmentation_bounds():
     assert np.degrees(ang).max() <= 5.0 + 1e-6 and np.degrees(ang).max() > 0.5
     assert np.all(obs[:, -1, 6] >= 0)
     np.testing.assert_allclose(np.abs(act), np.abs(s.actions))
+
+
+def test_batches_visit_every_sample_once_per_pass():
+    s = build_samples(make_demos(2), horizon=4)
+    n = len(s)
+    stream = batches(s, 7, np.random.default_rng(0))  # no augmentation: the samples themselves
+    seen = np.concatenate([next(stream)[2] for _ in range(n)])  # n batches of 7 = 7 passes
+    np.testing.assert_allclose(np.sort(seen), np.sort(np.tile(s.progress, 7)))
+    obs, act, prog = next(stream)
+    assert obs.shape == (7, 1, 7) and act.shape == (7, 4, 7) and prog.shape == (7,)
 
 
 def test_normalizer_round_trip():

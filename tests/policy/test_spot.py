@@ -1,5 +1,4 @@
 """SPOT end to end on synthetic relative demonstrations: train, save, load, closed-loop rollout."""
-import inspect
 import os
 from pathlib import Path
 
@@ -9,7 +8,11 @@ import torch
 import yaml
 
 import registry
+from plugins.policy import checkpoint
+from plugins.policy.net import SpotNet, inference_scheduler
+from plugins.policy.normalizer import PoseNormalizer
 from plugins.policy.spot import SpotPolicy, SpotRunner
+from registry import options
 from registry.contracts import PolicyPlugin, PolicyRunner
 from tests.policy.rollout import goal_error, rollout
 from tests.policy.synth import GOAL, make_demos, start_pose
@@ -48,25 +51,36 @@ def conf_options() -> dict:
     return {k: v for k, v in conf.items() if k != "name"}
 
 
-def test_config_matches_constructor():
-    conf = {"options": conf_options()}
-    params = inspect.signature(SpotPolicy.__init__).parameters
-    names = [n for n in params if n != "self"]
-    assert sorted(conf["options"]) == sorted(names)
-    for n in names:  # the YAML states the constructor's defaults
-        default = params[n].default
-        default = list(default) if isinstance(default, tuple) else default
-        assert conf["options"][n] == default, n
-    plugin = registry.load("policy", "spot", **conf["options"])
+def test_plugin_loads_with_the_yaml_options():
+    plugin = registry.load("policy", "spot", **conf_options())
     assert isinstance(plugin, SpotPolicy) and isinstance(plugin, PolicyPlugin)
-    with pytest.raises(TypeError):
-        SpotPolicy(no_such_option=1)
+    assert plugin.opts == SpotPolicy.Options() and plugin.options == options.as_dict(SpotPolicy.Options())
+
+
+@pytest.mark.parametrize("override, message", [
+    (dict(train_steps=0), "policy.train_steps: must be >= 1"),
+    (dict(horizon="abc"), "policy.horizon: expected an integer, got 'abc'"),
+    (dict(batch_size=0), "policy.batch_size: must be >= 1"),
+    (dict(num_inference_steps=101), "policy.num_inference_steps: must be <= num_train_timesteps"),
+    (dict(num_inference_steps=0), "policy.num_inference_steps: must be >= 1"),
+    (dict(lr=0), "policy.lr: must be > 0"),
+    (dict(prediction_type="epsilon"), "policy.prediction_type:"),
+    (dict(down_dims=[]), "policy.down_dims:"),
+    (dict(betas=[0.9]), "policy.betas: expected 2 values"),
+    (dict(no_such_option=1), "policy.no_such_option: not an option"),
+])
+def test_bad_options_fail_at_construction(override, message):
+    with pytest.raises(options.ConfigError) as e:
+        SpotPolicy(**override)
+    assert str(e.value).startswith(message) and "\n" not in str(e.value)
+    with pytest.raises(options.ConfigError):
+        registry.load("policy", "spot", **{**conf_options(), **override})
 
 
 def test_training_metrics_and_checkpoint(trained, demos):
     _, path, m = trained
     assert path.is_file()
-    assert not [p for p in os.listdir(path.parent) if p.startswith(".tmp")]  # written atomically
+    assert os.listdir(path.parent) == [path.name]  # written atomically: no temporary file left
     assert m["n_samples"] == sum(len(d.keyframes) for d in demos)
     assert m["train_seconds"] > 0 and np.isfinite(m["final_loss"])
     steps = [s for s, _ in m["loss_curve"]]
@@ -75,6 +89,9 @@ def test_training_metrics_and_checkpoint(trained, demos):
     ckpt = torch.load(path, weights_only=True)
     assert set(ckpt) >= {"config", "normalizer", "state_dict"}
     assert ckpt["config"]["down_dims"] == TINY["down_dims"]
+    # the config inside is the options, as a plain dict, and reads back as the same options
+    assert ckpt["config"] == options.plain(SpotPolicy(**TINY).options)
+    assert checkpoint.load(str(path)).opts == SpotPolicy(**TINY).opts
 
 
 def test_load_and_predict(trained, demos):
@@ -92,8 +109,68 @@ def test_load_and_predict(trained, demos):
     # a fresh runner replays the same noise: same predictions
     again = SpotPolicy().load(str(path))  # the checkpoint's config wins over the loader's options
     np.testing.assert_allclose(again.predict(T0)[0], poses)
-    runner.reset()
+    runner.reset(SpotPolicy.Options().seed)
     np.testing.assert_allclose(runner.predict(T0)[0], poses)
+
+
+def _episode(runner, poses):
+    return [runner.predict_pose7(T) for T in poses]
+
+
+def _assert_same(a, b):
+    for (pa, ga), (pb, gb) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(pa, pb)
+        assert ga == gb
+
+
+def _differs(a, b) -> bool:
+    return any(not np.array_equal(pa, pb) for (pa, _), (pb, _) in zip(a, b))
+
+
+def _reset_checks(runner, seq, other):
+    """After ``reset(7)`` the predictions for ``seq`` are the same whatever ran before."""
+    runner.reset(7)
+    clean = _episode(runner, seq)
+    for before in ([], other, other + other):  # earlier predictions, and earlier resets
+        runner.reset(3)
+        _episode(runner, before)
+        runner.reset(11)
+        _episode(runner, before[:2])
+        runner.reset(7)
+        _assert_same(_episode(runner, seq), clean)
+    runner.reset(8)  # (the check means something: another seed gives other predictions)
+    assert _differs(_episode(runner, seq), clean)
+    return clean
+
+
+def test_reset_makes_episodes_independent(trained, demos):
+    policy, path, _ = trained
+    runner = policy.load(str(path))
+    seq = list(demos[3].T_target_grasp[demos[3].keyframes[:4]])
+    other = list(demos[5].T_target_grasp[demos[5].keyframes[:3]])
+    clean = _reset_checks(runner, seq, other)
+    fresh = policy.load(str(path))  # a fresh runner: the same as any other after reset(7)
+    fresh.reset(7)
+    _assert_same(_episode(fresh, seq), clean)
+
+
+def test_reset_forgets_the_observation_history(demos):
+    """With two observation steps the history enters the prediction: reset must clear it."""
+    torch.manual_seed(0)
+    opts = SpotPolicy.Options(n_obs_steps=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                              encoder_dims=(32,))
+    poses = np.concatenate([d.T_target_grasp for d in demos[:3]])
+    normalizer = PoseNormalizer.fit(np.array([np.r_[T[:3, 3], 0, 0, 0, 1] for T in poses]))
+    runner = SpotRunner(SpotNet.from_options(opts), normalizer, inference_scheduler(opts), opts.horizon,
+                        opts.n_obs_steps, seed=0)
+    seq = list(demos[0].T_target_grasp[demos[0].keyframes[:4]])
+    other = list(demos[1].T_target_grasp[demos[1].keyframes[-3:]])
+    clean = _reset_checks(runner, seq, other)
+    # only the generator reseeded, the history kept: other predictions (so the history matters)
+    runner.reset(7)
+    _episode(runner, other)
+    runner.generator.manual_seed(7)
+    assert _differs(_episode(runner, seq), clean)
 
 
 def test_first_prediction_follows_the_demo(trained, demos):

@@ -31,7 +31,7 @@ def test_unknown_plugin_names_kind_choices_and_closest():
 
 def test_load_builds_plugin_with_options_and_identity_hashes_source():
     f = registry.load("filter", "trajectory", max_step_m=0.5)
-    assert f.max_step_m == 0.5
+    assert f.opts.max_step_m == 0.5 and f.options["max_step_m"] == 0.5
     ident = registry.identity("filter", "trajectory")
     assert ident["plugin"] == "trajectory" and len(ident["source"]) == 16
 

@@ -5,13 +5,14 @@ import trimesh
 
 from plugins.grasp.antipodal import AntipodalGrasp, SurfaceField, ray_first_hit
 from registry import se3
+from registry.artifacts import GripperSpec
 from tests.robot._scene import MUG_R, box_mesh, mug_mesh, robot_options
 
 
 @pytest.fixture(scope="module")
 def gripper():
     g = robot_options("panda")["gripper"]
-    return {"spheres": np.asarray(g["spheres"]), "max_opening": g["max_opening"]}
+    return GripperSpec(spheres=np.asarray(g["spheres"]), max_opening=g["max_opening"], min_width=0.0)
 
 
 def _sphere_centres(T_world_ee, spheres):
@@ -44,9 +45,9 @@ def test_grasps_are_antipodal_and_from_above(gripper):
         T = T_wo @ g.T_obj_ee
         assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-9)
         assert T[2, 2] <= 1e-9  # approach z never points up
-        assert 0.005 < g.width < gripper["max_opening"] - 0.01 + 1e-9
-        c = _sphere_centres(T, gripper["spheres"])
-        assert np.all(c[:, 2] >= gripper["spheres"][:, 3] - 1e-9)  # above the table
+        assert 0.005 < g.width < gripper.max_opening - 0.01 + 1e-9
+        c = _sphere_centres(T, gripper.spheres)
+        assert np.all(c[:, 2] >= gripper.spheres[:, 3] - 1e-9)  # above the table
     # the best grasp is a top-down grasp across the body (width = the mug's diameter)
     best = T_wo @ grasps[0].T_obj_ee
     assert best[2, 2] < -0.9
@@ -68,8 +69,8 @@ def test_target_next_to_object_removes_colliding_grasps(gripper):
 
     def collides(g):
         for T_o in finals:
-            c = _sphere_centres(T_o @ g.T_obj_ee, gripper["spheres"])
-            if np.any(_box_sdf(c, centre, half) < gripper["spheres"][:, 3] - 0.003):
+            c = _sphere_centres(T_o @ g.T_obj_ee, gripper.spheres)
+            if np.any(_box_sdf(c, centre, half) < gripper.spheres[:, 3] - 0.003):
                 return True
         return False
 

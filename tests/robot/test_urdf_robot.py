@@ -92,12 +92,13 @@ def test_missing_description_one_line_error():
     opts = robot_options("panda")
     opts["description"] = "example-robot-data/robots/nope/urdf/nope.urdf"
     from plugins.robot.urdf import UrdfRobot
+    from registry.options import ConfigError
 
-    with pytest.raises(FileNotFoundError) as e:
+    with pytest.raises(ConfigError) as e:  # when the options are parsed, before anything is built
         UrdfRobot(**opts)
     msg = str(e.value)
     assert "\n" not in msg
-    assert msg.startswith("robot 'panda': description file not found: ") and msg.endswith("nope.urdf")
+    assert msg.startswith("robot.description: file not found: ") and msg.endswith("nope.urdf")
 
 
 def test_motion_move_to_and_linear(sim):
@@ -145,3 +146,55 @@ def test_entry_points_load_from_yaml():
     gcfg = yaml.safe_load((CONF / "grasp" / "antipodal.yaml").read_text())
     grasp = registry.load("grasp", gcfg["name"], **{k: v for k, v in gcfg.items() if k != "name"})
     assert type(grasp).__name__ == "AntipodalGrasp" and grasp.n_samples == gcfg["n_samples"]
+
+
+def test_options_typed_and_checked():
+    from plugins.robot.urdf import UrdfRobot
+    from registry.options import ConfigError
+    from tests.robot._scene import make_robot
+
+    for name in ("panda", "ur5", "xarm7"):
+        opts = robot_options(name)
+        robot = make_robot(name)
+        assert set(opts) <= set(robot.options)  # every YAML key is a declared option
+        assert robot.opts.arm_joints == tuple(opts["arm_joints"]) and robot.opts.ik.restarts == 8
+    bad = robot_options("panda")
+    bad["home"] = bad["home"][:6]
+    with pytest.raises(ConfigError, match=r"^robot\.home: 6 values for 7 arm joints$"):
+        UrdfRobot(**bad)
+    import registry
+
+    assert registry.parse_options("robot", "urdf", robot_options("panda"))["ik"]["seed"] == 0
+    with pytest.raises(ConfigError, match=r"^robot\.home: 6 values for 7 arm joints$"):
+        registry.parse_options("robot", "urdf", bad)  # at the flow's start, before any node runs
+    bad = robot_options("panda")
+    bad["ik"]["restart"] = 3
+    with pytest.raises(ConfigError, match=r"^robot\.ik\.restart: not an option; did you mean 'restarts'"):
+        UrdfRobot(**bad)
+
+
+def test_ik_is_deterministic_per_call(sim):
+    model, data, h = sim
+    down = se3.rot("x", np.pi)
+    far = se3.trans(0.3, -0.5, 0.1) @ down  # from this seed, found by a restart only
+    seed = h.home_q + 1.5
+    first = h.ik(far, seed)
+    assert first is not None
+    for T in (se3.trans(-0.4, 0.2, 0.3) @ down, se3.trans(1.5, 0.0, 0.3) @ down, far):
+        h.ik(T, seed)  # calls that draw restarts
+    assert np.array_equal(h.ik(far, seed), first)
+
+
+def test_arm_collides(sim):
+    model, data, h = sim
+    down = se3.rot("x", np.pi)
+    q_free = h.ik(se3.trans(0.45, 0.2, 0.2) @ down, h.home_q)
+    q_deep = h.ik(se3.trans(0.45, 0.2, -0.06) @ down, h.home_q)  # the hand in the table (a world geom)
+    qpos = data.qpos.copy()
+    assert not h.arm_collides(q_free, [])
+    assert h.arm_collides(q_deep, [])
+    assert not h.arm_collides(q_deep, [0])
+    assert np.array_equal(data.qpos, qpos)
+    # the robot's bodies: the ones under its root body (as the evaluation loop used to collect them)
+    root = model.body_rootid[h.root_body]
+    assert h.robot_bodies == set(np.nonzero(model.body_rootid == root)[0].tolist())

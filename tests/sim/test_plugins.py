@@ -6,7 +6,7 @@ from plugins.depth.sim import SimDepth
 from plugins.mesh.sim import SimMesh
 from plugins.segmenter.sim import SimSegmenter, truth_masks
 from plugins.sim.replay import frame_states, replay_world
-from plugins.sim.world import sample_scenes
+from plugins.sim.scenes import sample_scenes
 from plugins.tracker.sim import SimTracker
 from plugins.video.sim import SimVideo
 from registry import contracts, se3

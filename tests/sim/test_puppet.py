@@ -3,7 +3,8 @@ import pytest
 
 from plugins.sim import objects
 from plugins.sim.puppet import FAILURES, inject_failure, peak_clearance, puppet_path
-from plugins.sim.world import goal_pose, sample_scenes, target_pose
+from plugins.sim.scenes import sample_scenes
+from plugins.sim.task import goal_pose, target_pose
 
 
 def paths(task, n_scenes=6, n_seeds=4):

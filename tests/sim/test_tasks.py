@@ -7,7 +7,10 @@ import conf
 from plugins.prompter.template import TemplatePrompter
 from plugins.sim import objects
 from plugins.sim.puppet import final_motion, puppet_path, via_pose
-from plugins.sim.world import SimWorld, goal_pose, sample_scenes, success, target_pose
+from plugins.sim.scenes import sample_scenes
+from plugins.sim.success import success
+from plugins.sim.task import goal_pose, target_pose
+from plugins.sim.world import SimWorld
 from registry import se3
 
 TASKS = ["insert", "stack", "align", "pour", "place", "hang"]
@@ -16,11 +19,6 @@ TASKS = ["insert", "stack", "align", "pour", "place", "hang"]
 @pytest.fixture(scope="module", params=TASKS)
 def task(request):
     return conf.load("task", request.param)
-
-
-def contacts(world: SimWorld) -> list[tuple[str, str]]:
-    m, d = world.model, world.data
-    return [(m.geom(c.geom1).name, m.geom(c.geom2).name) for c in d.contact[: d.ncon] if c.dist < 0]
 
 
 def test_objects_are_convex_parts_resting_on_the_table(task):
@@ -91,7 +89,7 @@ def test_book_and_hanger_slide_in_without_touching_the_target():
         f = final_motion(task)
         for u in np.linspace(0, 1, 21):
             w.set_pose("grasp", target_pose(task) @ f(u))
-            assert not contacts(w), (name, u, contacts(w))
+            assert not w.contacts(), (name, u, w.contacts())
         w.close()
 
 

@@ -2,7 +2,10 @@ import numpy as np
 import pytest
 
 from plugins.sim import objects
-from plugins.sim.world import SimWorld, goal_pose, sample_scenes, success, target_pose
+from plugins.sim.scenes import sample_scenes
+from plugins.sim.success import success
+from plugins.sim.task import goal_pose, target_pose
+from plugins.sim.world import SimWorld
 from registry import se3
 
 
@@ -149,3 +152,20 @@ def test_robot_attached_before_compile(task):
     w = SimWorld(task, robot=r, T_world_base=se3.trans(0.0, 0.0, 0.0))
     assert mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_BODY, "dummy_base") >= 0
     assert np.allclose(r.T, np.eye(4))
+
+
+def test_contacts_lists_penetrating_geom_pairs(task):
+    w = SimWorld(task)
+    w.set_pose("grasp", se3.trans(0.5, -0.15, -0.005))  # 5 mm into the table
+    pairs = w.contacts()
+    assert pairs and all("table" in p for p in pairs) and any(n.startswith("grasp/") for p in pairs for n in p)
+    w.set_pose("grasp", se3.trans(0.5, -0.15, 0.2))
+    assert w.contacts() == []
+    w.close()
+
+
+def test_world_holds_the_loaded_task(task):
+    w = SimWorld(task)
+    assert w.task["release"] == "open" and w.task["particles"]["count"] == 0 and "rpy" in w.task["goal"]
+    assert task.get("release") == "open" and "particles" not in task  # the caller's dict untouched
+    w.close()

@@ -1,0 +1,257 @@
+"""The DAG as data: each node declared once, and the machinery that runs such a table on Prefect.
+
+A ``Node`` names its plugin kind (or none, for a fixed step), its inputs and its call. From that one
+declaration the runner derives everything else, so the three cannot disagree:
+
+- the call's arguments: the node's plugin (built from its config) or the step's config, then each input
+  by name, loaded lazily from the artifact store when the call runs;
+- the key: node name, plugin identity (name, version, code hash), the node's config, the code of the
+  call itself, and for each input its key (a node) or its value (a parameter);
+- the waits: the Prefect futures of the input nodes.
+
+Inputs name either another node (its artifact) or a parameter (a value derived from the config:
+``task``, ``scene`` ...). A node that ``per_scene`` runs once per initial scene; its per-scene inputs are
+that scene's, and a node that is not per-scene receives a per-scene input as a list over scenes.
+"""
+from __future__ import annotations
+
+import inspect
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import registry
+from flows.cache import ArtifactStore, NodeLog, NodeRecord, node_key, node_task
+from registry.options import plain
+
+
+@dataclass(frozen=True)
+class Node:
+    name: str
+    call: Callable[..., Any]
+    kind: str | None = None  # plugin kind; None: a fixed step whose config is ``cfg[config]``
+    inputs: tuple[str, ...] = ()
+    per_scene: bool = False
+    config: str | None = None  # a fixed step's config section (``calibrate``, ``keyframes``)
+    uses: tuple[str, ...] = ()  # further plugin kinds the call receives, after its own
+    side_file: str | None = None  # suffix of a file the call writes beside its artifact (``out_path``)
+
+    @property
+    def stage(self) -> str:
+        """What the per-node table calls it (two segmenter nodes are one stage)."""
+        return self.kind or self.name
+
+
+def order(dag: list[Node]) -> list[str]:
+    """Stage names in DAG order (the per-node table and the benchmark read it)."""
+    seen: list[str] = []
+    for n in dag:
+        if n.stage not in seen:
+            seen.append(n.stage)
+    return seen
+
+
+def kinds(dag: list[Node]) -> list[str]:
+    out: list[str] = []
+    for n in dag:
+        for k in ((n.kind,) if n.kind else ()) + n.uses:
+            if k not in out:
+                out.append(k)
+    return out
+
+
+def validate(dag: list[Node], params: set[str]) -> None:
+    """Wiring errors, found at import: every input is an earlier node or a parameter, names are unique,
+    and each call's parameters are exactly its plugin(s) or config, then its declared inputs (so a call
+    cannot take anything its key does not contain)."""
+    known: set[str] = set()
+    for n in dag:
+        if n.name in known or n.name in params:
+            raise ValueError(f"DAG: node name '{n.name}' is used twice")
+        for i in n.inputs:
+            if i not in known and i not in params:
+                raise ValueError(f"DAG: node '{n.name}' reads '{i}', which is neither an earlier node nor a parameter")
+        lead = ((n.kind,) if n.kind else ("config",) if n.config else ()) + n.uses
+        expected = len(lead) + len(n.inputs) + (1 if n.side_file else 0)
+        sig = list(inspect.signature(n.call).parameters)
+        if len(sig) != expected or sig[len(lead):len(lead) + len(n.inputs)] != list(n.inputs):
+            raise ValueError(f"DAG: node '{n.name}': {n.call.__name__}{tuple(sig)} must take {len(lead)} "
+                             f"plugin/config argument(s), then exactly its inputs {n.inputs}"
+                             + (" and out_path" if n.side_file else ""))
+        known.add(n.name)
+
+
+@dataclass
+class Ref:
+    """A stored artifact, loaded only when a call needs it (a cached rerun reads no arrays). Shared
+    artifacts (the capture, the prompts) are kept once read; per-scene ones are read per use."""
+
+    node: Node
+    key: str
+    store: ArtifactStore
+    record: dict = field(default_factory=dict)
+    keep: bool = False
+    _obj: Any = field(default=None, repr=False)
+
+    def load(self) -> Any:
+        if self._obj is not None:
+            return self._obj
+        obj = self.store.get(self.node.name, self.key)
+        if self.node.side_file:  # what the call wrote beside it (the checkpoint) comes with it
+            obj = {**obj, "path": str(self.store.path(self.node.name, self.key, self.node.side_file))}
+        if self.keep:
+            self._obj = obj
+        return obj
+
+
+@dataclass
+class Param:
+    """A config-derived input: keyed by its value."""
+
+    value: Any
+
+    @property
+    def key(self) -> str:
+        return registry.value_hash(self.value)
+
+    def load(self) -> Any:
+        return self.value
+
+
+class Settings:
+    """What the nodes are built from: one config (``cfg[kind]`` holds ``name`` and the plugin's options;
+    a fixed step's section holds its config). Plugins are built once per run."""
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+        self._plugins: dict[str, Any] = {}
+        self._lock = threading.Lock()
+
+    def name(self, kind: str) -> str:
+        return str(self.cfg[kind].name)
+
+    def raw_options(self, kind: str) -> dict:
+        return {k: v for k, v in plain(self.cfg[kind]).items() if k != "name"}
+
+    def options(self, kind: str) -> dict:
+        """The plugin's options as parsed (defaults filled in): what enters the key."""
+        return registry.parse_options(kind, self.name(kind), self.raw_options(kind))
+
+    def plugin(self, kind: str):
+        with self._lock:
+            if kind not in self._plugins:
+                self._plugins[kind] = registry.load(kind, self.name(kind), **self.raw_options(kind))
+            return self._plugins[kind]
+
+    def step_config(self, section: str) -> dict:
+        return plain(self.cfg[section])
+
+
+class Pipeline:
+    """Runs a DAG table: one Prefect task per node (and per scene), keyed, cached and logged."""
+
+    def __init__(self, dag: list[Node], store: ArtifactStore, settings: Settings,
+                 params: Callable[[int | None], dict], n_scenes: Callable[[dict], int],
+                 measure: Callable[[Node], Callable | None] = lambda node: None, log: NodeLog | None = None):
+        self.dag, self.store, self.settings = dag, store, settings
+        self.params, self.n_scenes, self.measure = params, n_scenes, measure
+        self.log = log or NodeLog()
+        self._lock = threading.Lock()
+
+    # -- keys ---------------------------------------------------------------------------------------
+    def identity(self, node: Node) -> dict:
+        s = self.settings
+        ident: dict[str, Any] = {"call": registry.function_hash(node.call)}
+        for k in ((node.kind,) if node.kind else ()) + node.uses:
+            ident[k] = {"plugin": registry.identity(k, s.name(k)), "options": s.options(k)}
+        if node.config:
+            ident["config"] = s.step_config(node.config)
+        return ident
+
+    def key(self, node: Node, inputs: dict[str, Any]) -> str:
+        def key_of(v):
+            return [key_of(x) for x in v] if isinstance(v, list) else v.key
+
+        return node_key(node.name, self.identity(node), {k: key_of(v) for k, v in inputs.items()})
+
+    # -- running ------------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Submit every node in table order; returns each node's Ref (a list for per-scene nodes)."""
+        done: dict[str, Any] = {}
+        futures: dict[str, Any] = {}
+        n = None
+        for node in self.dag:
+            if node.per_scene and n is None:
+                n = self.n_scenes({k: self.result(v) for k, v in futures.items() if not isinstance(v, list)})
+            if node.per_scene:
+                futures[node.name] = [self.submit(node, futures, scene=i) for i in range(n)]
+            else:
+                futures[node.name] = self.submit(node, futures, scene=None)
+        for name, fut in futures.items():
+            done[name] = [self.result(f) for f in fut] if isinstance(fut, list) else self.result(fut)
+        return done
+
+    def _inputs(self, node: Node, futures: dict, scene: int | None) -> dict[str, Any]:
+        params = self.params(scene)
+        out: dict[str, Any] = {}
+        for name in node.inputs:
+            if name in futures:
+                f = futures[name]
+                out[name] = f[scene] if isinstance(f, list) and scene is not None else f
+            else:
+                out[name] = Param(params[name])
+        return out
+
+    def submit(self, node: Node, futures: dict, scene: int | None):
+        pending = self._inputs(node, futures, scene)
+        key = self.key(node, pending)
+        waits = [f.future for v in pending.values() for f in (v if isinstance(v, list) else [v])
+                 if isinstance(f, Submitted)]
+        compute = self._compute(node, key, pending)
+        label = node.name if scene is None else f"{node.name}-{scene}"
+        fut = node_task(node.name, key, compute, self.store, label, waits,
+                        side_file=node.side_file)
+        return Submitted(node, key, fut, keep=not node.per_scene)
+
+    def _compute(self, node: Node, key: str, pending: dict[str, Any]) -> Callable[[], tuple[Any, dict]]:
+        def compute():
+            args = {k: ([self.result(x).load() for x in v] if isinstance(v, list) else self.result(v).load())
+                    for k, v in pending.items()}
+            s = self.settings
+            first = [s.plugin(node.kind)] if node.kind else [s.step_config(node.config)] if node.config else []
+            extra = {"out_path": str(self.store.path(node.name, key, node.side_file))} if node.side_file else {}
+            out = node.call(*first, *[s.plugin(k) for k in node.uses], **args, **extra)
+            measure = self.measure(node)
+            metrics = measure(out, args) if measure else {}
+            return out, metrics
+
+        return compute
+
+    def result(self, item):
+        if isinstance(item, Param):
+            return item
+        if isinstance(item, Ref):
+            return item
+        record, hit = item.future_result()  # outside the lock: a worker may wait here
+        with self._lock:
+            if item.ref is None:
+                self.log.add(NodeRecord(item.node.stage, item.key, hit, 0.0 if hit else float(record["seconds"]),
+                                        record.get("metrics", {})))
+                item.ref = Ref(item.node, item.key, self.store, record, keep=item.keep)
+        return item.ref
+
+
+@dataclass
+class Submitted:
+    node: Node
+    key: str
+    future: Any
+    keep: bool = False
+    ref: Ref | None = None
+
+    def future_result(self) -> tuple[dict, bool]:
+        self.future.wait()
+        state = self.future.state
+        if state.is_failed() or state.is_crashed():
+            state.result()  # re-raises the node's own exception
+        return state.result(), state.name == "Cached"

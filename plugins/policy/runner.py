@@ -1,0 +1,71 @@
+"""Closed-loop use of a trained SPOT policy: EMA weights, DDIM sampling, one episode at a time."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from plugins.policy import checkpoint
+from plugins.policy.dataset import align_hemisphere
+from plugins.policy.net import POSE_DIM, SpotNet, inference_scheduler
+from plugins.policy.normalizer import PoseNormalizer
+from registry.contracts import PolicyRunner
+from registry.se3 import from_pose7, to_pose7
+
+
+class SpotRunner(PolicyRunner):
+    """Predicts the next ``horizon`` poses from the last ``n_obs_steps`` observed ones.
+
+    ``reset(seed)`` starts an episode: the observation history is forgotten and the generator of the
+    initial sampling noise is seeded with ``seed``, so the predictions of an episode depend on its
+    seed and its observations only. A new runner starts as after ``reset(seed)``."""
+
+    def __init__(self, net: SpotNet, normalizer: PoseNormalizer, scheduler, horizon: int,
+                 n_obs_steps: int, seed: int = 0, device="cpu"):
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.normalizer = normalizer
+        self.horizon, self.n_obs_steps = int(horizon), int(n_obs_steps)
+        self.scheduler = scheduler  # DDIM, its timesteps set
+        self.timesteps = [int(t) for t in self.scheduler.timesteps]
+        self._t = torch.as_tensor(self.timesteps, device=self.device)
+        self.reset(seed)
+
+    @classmethod
+    def from_checkpoint(cls, path: str, device="cpu") -> "SpotRunner":
+        ck = checkpoint.load(path)
+        o = ck.opts
+        return cls(ck.net, ck.normalizer, inference_scheduler(o), o.horizon, o.n_obs_steps, o.seed, device)
+
+    def reset(self, seed: int) -> None:
+        """Start a new episode: forget the observation history and reseed the sampling noise."""
+        self.generator = torch.Generator(self.device).manual_seed(int(seed))
+        self._history: list[np.ndarray] = []
+
+    def _obs(self, T_target_grasp: np.ndarray) -> np.ndarray:
+        p = to_pose7(np.asarray(T_target_grasp, dtype=np.float64))
+        self._history = (self._history + [p])[-self.n_obs_steps:]
+        obs = np.stack([self._history[0]] * (self.n_obs_steps - len(self._history)) + self._history)
+        obs[:, 3:] = align_hemisphere(obs[:, 3:], obs[-1:, 3:])
+        return obs
+
+    def predict(self, T_target_grasp: np.ndarray) -> tuple[np.ndarray, float]:
+        """Current ``T_target_grasp`` (4 x 4) -> the next ``horizon`` poses (H x 4 x 4), progress."""
+        actions, progress = self.predict_pose7(T_target_grasp)
+        return from_pose7(actions), progress
+
+    @torch.inference_mode()
+    def predict_pose7(self, T_target_grasp: np.ndarray) -> tuple[np.ndarray, float]:
+        """As ``predict``, with the poses as H x 7 ``[x, y, z, qx, qy, qz, qw]`` (unit quaternions,
+        in the hemisphere of the observation's)."""
+        obs = self._obs(T_target_grasp)
+        obs_n = torch.as_tensor(self.normalizer.normalize(obs)[None], dtype=torch.float32, device=self.device)
+        feat = self.net.encode(obs_n)
+        x = torch.randn((1, self.horizon, POSE_DIM), generator=self.generator, device=self.device)
+        # FiLM parameters of all DDIM steps in one batched pass, then one trunk pass per step
+        films = self.net.unet.condition(self._t, feat.expand(len(self.timesteps), -1))
+        for i, t in enumerate(self.timesteps):
+            out = self.net.unet.denoise(x, [f[i:i + 1] for f in films])
+            x = self.scheduler.step(out, t, x).prev_sample
+        actions = self.normalizer.unnormalize(x[0].double().cpu().numpy())
+        progress = float(torch.sigmoid(self.net.progress_logit(feat))[0])
+        return actions, progress

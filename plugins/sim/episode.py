@@ -1,0 +1,150 @@
+"""One evaluation episode in the MuJoCo world, the seed's three stages on any robot (Section 3.5):
+
+    approach and grasp : grasp proposals on the object's mesh, filtered by the sphere check at the
+                         planned 95%-progress pose and the 4 before it; pre-grasp, straight approach, close
+    object manipulation: observe the object's pose relative to the target's first pose, predict 4 poses,
+                         execute the first (its SE(3) change mapped onto the end effector, IK), re-observe;
+                         until the predicted progress exceeds ``progress_done``
+    retract and reset  : release (or return the object), back off along the approach, go home, settle;
+                         then the task's physical success predicate on the simulator state
+
+Only the robot's handle is robot-specific; it is used through its contract alone.
+The observer reads the object poses from the simulator (a pose tracker that never loses the object).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from plugins.robot import motion
+from plugins.sim.planning import PREGRASP, choose_grasp, plan_open_loop, still_predicted
+from plugins.sim.recorder import Recorder
+from plugins.sim.success import success
+from registry import se3
+from registry.artifacts import Episode, Mesh, Prompts
+from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
+
+
+@dataclass(frozen=True)
+class Limits:
+    max_steps: int = 40  # policy steps before an episode times out
+    progress_done: float = 0.95  # the move phase ends once the predicted progress exceeds this
+    settle_seconds: float = 1.0  # after the retract, before the success predicate
+    speed: float = 0.12  # m/s of the end effector while following the policy
+
+
+def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next: np.ndarray, speed: float,
+                 max_jump: float = 1.0) -> bool:
+    """Move the hand to ``T_ee_next``: a straight Cartesian line if IK allows, else a joint-space move on
+    the same IK branch; where neither reaches, as far along the step as they do (half, then a quarter:
+    the loop re-observes and asks the policy again). False when not even a quarter step is possible."""
+    for frac in (1.0, 0.5, 0.25):
+        T_goal = se3.interpolate(T_ee, T_ee_next, frac)
+        duration = max(0.3, se3.distance(T_ee, T_goal)[0] / speed)
+        if motion.move_ee_linear(rec.step, handle, T_ee, T_goal, duration=duration, n_waypoints=4,
+                                 settle_timeout=0.3):
+            return True
+        q = handle.ik(T_goal, handle.q())
+        if q is not None and np.abs(q - handle.q()).max() < max_jump:  # never a swing of the whole arm
+            motion.move_to(rec.step, handle, q, duration=duration, settle_timeout=0.3)
+            return True
+    return False
+
+
+def holding(handle: RobotHandle, world, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
+    """The object is still where the grasp put it in the hand (no slip, not dropped)."""
+    T = se3.inv(handle.ee_pose()) @ world.pose("grasp")
+    dt, dr = se3.distance(T, T_ee_obj)
+    return dt < tol and np.degrees(dr) < 20.0
+
+
+def approach_and_grasp(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
+                       meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits):
+    """Grasp the object; ``(T_ee_obj, None)`` when held, else ``(None, failed Episode)``."""
+    T_world_target = world.pose("target")  # observed once: the target stays still
+    rel0 = se3.inv(T_world_target) @ world.pose("grasp")
+    plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
+    final_world = np.stack([T_world_target @ T for T in plan[-5:]])
+    grasps = grasp.propose(meshes[prompts.grasp], world.pose("grasp"), meshes[prompts.target], T_world_target,
+                           final_world, handle.gripper)
+    if not grasps:
+        return None, Episode(False, "grasp_failed", 0, {"grasps": 0.0})
+    path_world = np.stack([T_world_target @ T for T in plan])
+    grasp_body = world.body_id("grasp")
+    chosen = choose_grasp(handle, grasps, world.pose("grasp"), path_world,
+                          avoid=lambda q: handle.arm_collides(q, [grasp_body]))
+    if chosen is None:
+        return None, Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))})
+    g, q_pre, _ = chosen
+    rec.phase = "approach"
+    motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
+    T_grasp = world.pose("grasp") @ g.T_obj_ee
+    if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
+                                 settle_timeout=0.5):
+        return None, Episode(False, "ik_unreachable", 0)
+    rec.phase = "grasp"
+    motion.actuate_gripper(rec.step, handle, close=True, duration=0.6)
+    if handle.gripper_opening() < 0.3 * g.width or not handle.touching(grasp_body):
+        return None, Episode(False, "grasp_failed", 0, {"opening": handle.gripper_opening()})
+    return se3.inv(handle.ee_pose()) @ world.pose("grasp"), None
+
+
+def manipulate(world, handle: RobotHandle, policy: PolicyRunner, T_ee_obj: np.ndarray, rec: Recorder,
+               lim: Limits) -> tuple[int, Episode | None]:
+    """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode."""
+    T_world_target = world.pose("target")
+    rec.phase = "policy"
+    steps, progress = 0, 0.0
+    for steps in range(1, lim.max_steps + 1):
+        T_world_obj = world.pose("grasp")
+        rel = se3.inv(T_world_target) @ T_world_obj
+        pred, progress = policy.predict(rel)
+        rec.progress = progress
+        if progress > lim.progress_done and still_predicted(rel, pred):
+            return steps, None
+        T_world_obj_next = T_world_target @ pred[0]
+        T_ee = handle.ee_pose()
+        T_ee_next = T_world_obj_next @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
+        if not step_towards(rec, handle, T_ee, T_ee_next, lim.speed):
+            return steps, Episode(False, "ik_unreachable", steps, {"progress": progress})
+        if not holding(handle, world, T_ee_obj):
+            return steps, Episode(False, "slip", steps, {"progress": progress})
+    return steps, Episode(False, "timeout", steps, {"progress": progress})
+
+
+def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T_ee_obj: np.ndarray,
+            rec: Recorder, lim: Limits) -> None:
+    rec.phase = "retract"
+    for _ in range(int(task["dwell"] / world.model.opt.timestep)):  # let the water run out
+        rec.step()
+    if task["release"] == "return":  # carry the object back to where it started
+        T_up = se3.trans(z=0.15) @ handle.ee_pose()
+        motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_up, duration=1.0)
+        motion.move_ee_linear(rec.step, handle, T_up, T_world_start @ se3.inv(T_ee_obj), duration=2.0)
+    motion.actuate_gripper(rec.step, handle, close=False, duration=0.5)
+    T_ee = handle.ee_pose()
+    motion.move_ee_linear(rec.step, handle, T_ee, T_ee @ se3.trans(z=-PREGRASP), duration=0.8, n_waypoints=5,
+                          settle_timeout=0.2)
+    motion.move_to(rec.step, handle, handle.home_q, duration=1.0, settle_timeout=0.3)
+    for _ in range(int(lim.settle_seconds / world.model.opt.timestep)):
+        rec.step()
+
+
+def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin, meshes: dict[str, Mesh],
+                prompts: Prompts, T_world_start: np.ndarray, task: dict, rec: Recorder, lim: Limits) -> Episode:
+    mujoco.mj_resetData(world.model, world.data)
+    handle.reset()
+    world.set_pose("grasp", T_world_start)
+    world.fill_particles()
+    world.settle(0.3)
+    T_ee_obj, failed = approach_and_grasp(world, handle, policy, grasp, meshes, prompts, rec, lim)
+    if failed:
+        return failed
+    steps, failed = manipulate(world, handle, policy, T_ee_obj, rec, lim)
+    if failed:
+        return failed
+    retract(world, handle, task, T_world_start, T_ee_obj, rec, lim)
+    ok, err = success(task, world)
+    return Episode(ok, "" if ok else "predicate_missed", steps, err)

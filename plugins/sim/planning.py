@@ -1,0 +1,87 @@
+"""Planning for the evaluation loop: what the policy would do open loop, IK chained along a path, and
+the choice of a grasp the arm can take and carry through (the seed's Section 3.5, approach and grasp)."""
+from __future__ import annotations
+
+import numpy as np
+
+from registry import se3
+from registry.contracts import PolicyRunner, RobotHandle
+
+PREGRASP = 0.10  # metres back along the approach before the straight approach
+
+
+def still_predicted(rel: np.ndarray, pred: np.ndarray, tol_m: float = 0.01, tol_deg: float = 3.0) -> bool:
+    """The policy's next pose is where the object already is: with the progress past the threshold, the
+    task is done. (The progress head is only as fine as one keyframe: near the end of a long final motion,
+    such as a slide into a slot, it can pass the threshold one keyframe early, a few cm short.)"""
+    dt, dr = se3.distance(rel, pred[0])
+    return dt < tol_m and np.degrees(dr) < tol_deg
+
+
+def plan_open_loop(policy: PolicyRunner, rel0: np.ndarray, done: float, max_steps: int) -> list[np.ndarray]:
+    """The poses the policy would visit from ``rel0`` if every step were executed exactly."""
+    poses, rel = [rel0], rel0
+    for _ in range(max_steps):
+        pred, progress = policy.predict(rel)
+        if progress > done and still_predicted(rel, pred):
+            break
+        rel = pred[0]
+        poses.append(rel)
+    return poses
+
+
+def reachable_along(handle: RobotHandle, q0: np.ndarray, poses, max_jump: float = 1.0, step_m: float = 0.03,
+                    step_rad: float = 0.25) -> np.ndarray | None:
+    """IK chained through end-effector ``poses`` from ``q0`` (long steps subdivided, as the hand moves
+    along them); the last solution, or None when a pose is out of reach or needs a jump to another IK
+    branch (a flip of the wrist mid-task)."""
+    q = q0
+    T_prev = handle.fk(q0)
+    for T in poses:
+        dt, dr = se3.distance(T_prev, T)
+        n = int(np.ceil(max(dt / step_m, dr / step_rad, 1.0)))
+        for Tk in (se3.interpolate(T_prev, T, (k + 1) / n) for k in range(n)):
+            q_next = handle.ik(Tk, q)
+            if q_next is None or np.abs(q_next - q).max() > max_jump:
+                return None
+            q = q_next
+        T_prev = T
+    return q
+
+
+def grasp_branches(handle: RobotHandle, T_ee: np.ndarray, extra_seeds: int) -> list[np.ndarray]:
+    """Distinct IK solutions for a grasp pose: from home, then from fixed seeds around it (another elbow
+    or wrist branch may clear the target or carry the object through where the first one cannot)."""
+    sols: list[np.ndarray] = []
+    for k in range(extra_seeds + 1):
+        seed = handle.home_q if k == 0 else handle.home_q + np.random.default_rng(k).uniform(-1.0, 1.0,
+                                                                                             len(handle.home_q))
+        q = handle.ik(T_ee, seed)
+        if q is not None and all(np.abs(q - s).max() > 0.3 for s in sols):
+            sols.append(q)
+    return sols
+
+
+def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, max_tries: int = 64,
+                 near_home: float = 1.6, branch_tries: int = 16, extra_seeds: int = 3):
+    """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches in a
+    configuration near home (a far IK branch means a long, slow swing of the whole arm) without the arm
+    touching anything at them (``avoid(q)``); failing that, the reachable one nearest home. The best
+    ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches.
+    Returns ``(grasp, q_pregrasp, q_grasp)`` or None."""
+    fallback = None
+    for i, g in enumerate(grasps[:max_tries]):
+        T_ee = T_world_obj @ g.T_obj_ee
+        for q_grasp in grasp_branches(handle, T_ee, extra_seeds if i < branch_tries else 0):
+            q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
+            if q_pre is None:
+                continue
+            q_final = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path_world])
+            if q_final is None or any(avoid(q) for q in (q_pre, q_grasp, q_final)):
+                continue
+            reach = float(np.abs(q_pre - handle.home_q).max())
+            if reach < near_home:
+                return g, q_pre, q_grasp
+            if fallback is None or reach < fallback[0]:
+                fallback = (reach, (g, q_pre, q_grasp))
+    return fallback[1] if fallback else None
