@@ -2,12 +2,12 @@
 one line (what was wrong, the choices, the closest match) and exit code 2, never a traceback."""
 from __future__ import annotations
 
-import difflib
 import sys
 from pathlib import Path
 
 import registry
 from registry.contracts import KINDS
+from registry.options import did_you_mean
 
 CONF = Path(__file__).resolve().parent.parent / "conf"
 GROUPS_WITHOUT_PLUGIN = ("task", "robot")
@@ -19,11 +19,6 @@ class UsageError(ValueError):
 
 def group_choices(group: str) -> list[str]:
     return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
-
-
-def _closest(name: str, choices: list[str]) -> str:
-    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.0)
-    return f"; did you mean '{close[0]}'?" if close else ""
 
 
 def check_overrides(args: list[str]) -> None:
@@ -51,7 +46,7 @@ def check_overrides(args: list[str]) -> None:
             if group in GROUPS_WITHOUT_PLUGIN:
                 choices = group_choices(group)
                 if name not in choices and not external_conf:
-                    raise UsageError(f"unknown {group} '{name}'; available: {', '.join(choices)}{_closest(name, choices)}")
+                    raise UsageError(f"unknown {group} '{name}'; available: {', '.join(choices)}{did_you_mean(name, choices)}")
             elif group in KINDS:
                 try:
                     registry.check(group, name)
@@ -85,7 +80,7 @@ def _check_option(key: str, chosen: dict[str, str]) -> None:
     except registry.UnknownPlugin:
         return
     if option != "name" and option not in fields:
-        raise UsageError(f"{kind}.{option}: not an option of {kind} plugin '{name}'{_closest(option, fields)} "
+        raise UsageError(f"{kind}.{option}: not an option of {kind} plugin '{name}'{did_you_mean(option, fields)} "
                          f"(options: {', '.join(fields)})")
 
 

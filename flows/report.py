@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -78,7 +77,7 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     (outdir / "nodes.md").write_text(table + "\n")
 
     exp_id = tracking.setup(cfg.mlflow.tracking_uri, cfg.mlflow.experiment)
-    tags = {"task": cfg.task.name, "robot": result.robot}
+    tags = {"task": cfg.task.name, "robot": result.robot, "marionette.commit": tracking.code_commit()}
     parent = None
     if str(hydra_cfg.mode) == "RunMode.MULTIRUN":
         parent = tracking.parent_run(exp_id, str(hydra_cfg.sweep.dir), f"sweep {Path(hydra_cfg.sweep.dir).name}")

@@ -40,7 +40,7 @@ def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[s
             causes = {c.split(".", 2)[-1]: int(r[c]) for c in df.columns
                       if c.startswith("metrics.failures.") and r[c] == r[c]}
             cells[key] = {"ok": round(float(r["metrics.success_rate"]) * n), "n": n, "causes": causes,
-                          "run": r["run_id"]}
+                          "run": r["run_id"], "commit": r.get("tags.marionette.commit") or "unknown"}
     return cells
 
 
@@ -58,6 +58,10 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
     for (t, robot), c in sorted(cells.items()):
         if c["causes"]:
             lines.append(f"- {t} / {robot}: " + ", ".join(f"{k} {v}" for k, v in sorted(c["causes"].items())))
+    commits = sorted({c["commit"] for c in cells.values()})
+    lines.append(f"\nmeasured at commit {', '.join(commits)}; MLflow runs (`mlflow.db`):")
+    for (t, robot), c in sorted(cells.items()):
+        lines.append(f"- {t} / {robot}: {c['run']}" + (f" (commit {c['commit']})" if len(commits) > 1 else ""))
     return "\n".join(lines)
 
 

@@ -22,6 +22,27 @@ def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+CODE_PATHS = ("registry", "flows", "plugins", "conf", "pyproject.toml")  # what a run executes (not tests, docs)
+
+
+def code_commit() -> str:
+    """The last git commit that changed the code that ran (``-dirty`` with uncommitted changes to it), or
+    ``unknown`` outside a checkout: a figure names the commit it was measured at, and a later commit of
+    tests or docs alone does not make it stale."""
+    import subprocess
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "log", "-1", "--format=%h", "--abbrev=12", "--", *CODE_PATHS], cwd=repo,
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all", "--", *CODE_PATHS],
+                               cwd=repo, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
 def setup(tracking_uri: str, experiment: str) -> str:
     """Point MLflow at the store and create it now, in this (parent) process, before any workers."""
     mlflow.set_tracking_uri(tracking_uri)

@@ -7,7 +7,6 @@ declares its own.
 from __future__ import annotations
 
 import ast
-import difflib
 import hashlib
 import importlib
 import importlib.metadata as md
@@ -45,9 +44,9 @@ def _check_kind(kind: str) -> None:
 
 
 def _unknown_line(what: str, name: str, choices: list[str]) -> str:
-    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.0)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
-    return f"unknown {what} '{name}'; installed: {', '.join(choices) or '(none)'}{hint}"
+    from registry.options import did_you_mean
+
+    return f"unknown {what} '{name}'; installed: {', '.join(choices) or '(none)'}{did_you_mean(name, choices)}"
 
 
 def check(kind: str, name: str) -> None:
@@ -204,7 +203,10 @@ def function_hash(fn, _seen: frozenset = frozenset()) -> str:
     ``code_hash``, a helper function of its own module by that helper's ``function_hash``."""
     import textwrap
 
-    src = textwrap.dedent(inspect.getsource(fn))
+    try:
+        src = textwrap.dedent(inspect.getsource(fn))
+    except (OSError, TypeError):
+        raise CodeHashError(f"cannot read the source of {fn.__module__}.{fn.__qualname__} to key the cache") from None
     parts = [_code_text(src)]
     module = fn.__module__
     tops = tuple(sorted(set(FIRST_PARTY) | {module.split(".")[0]}))

@@ -20,6 +20,7 @@ from registry.artifacts import (
     Capture,
     Demo,
     DepthVideo,
+    EvalResult,
     FilterVerdict,
     Grasp,
     GripperSpec,

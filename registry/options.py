@@ -33,7 +33,7 @@ def did_you_mean(name: str, choices) -> str:
     return f"; did you mean '{close[0]}'?" if close else ""
 
 
-def _coerce(value: Any, hint: Any, key: str) -> Any:
+def coerce(value: Any, hint: Any, key: str) -> Any:
     """``value`` as the annotated type (ints accepted where floats are declared), or ConfigError."""
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
@@ -47,7 +47,7 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
             if a is type(None):
                 continue
             try:
-                return _coerce(value, a, key)
+                return coerce(value, a, key)
             except ConfigError as e:
                 errors.append(str(e))
         raise ConfigError(errors[0] if errors else f"{key}: bad value {value!r}")
@@ -57,9 +57,9 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(args) != len(value):
                 raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
-            return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+            return tuple(coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
         item = args[0] if args else Any
-        out = [_coerce(v, item, f"{key}[{i}]") for i, v in enumerate(value)]
+        out = [coerce(v, item, f"{key}[{i}]") for i, v in enumerate(value)]
         return tuple(out) if origin is tuple else out
     if origin is dict or hint is dict:
         if not isinstance(value, Mapping):
@@ -100,7 +100,7 @@ def parse(cls: type, values: Mapping[str, Any] | None, where: str) -> Any:
         raise ConfigError(f"{where}.{unknown[0]}: not an option{did_you_mean(unknown[0], fields)} "
                           f"(options: {', '.join(fields) or 'none'})")
     hints = typing.get_type_hints(cls)
-    kwargs = {k: _coerce(v, hints.get(k, Any), f"{where}.{k}") for k, v in values.items()}
+    kwargs = {k: coerce(v, hints.get(k, Any), f"{where}.{k}") for k, v in values.items()}
     try:
         return cls(**kwargs)
     except ConfigError as e:  # from a range check in __post_init__: its key, under ``where``

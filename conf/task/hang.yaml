@@ -25,7 +25,7 @@ scenes:
   demo_seed: 0
   eval_seed: 1000
 # hanging from the rail 2 cm in from its end: the hanger's plane across the rail, hook up, the hook's top bar
-# 1 cm above the rail (it drops onto it when released); computed with plugins.sim.objects.hook_seat
+# 1 cm above the rail (it drops onto it when released); computed with plugins.sim.shapes.hook_seat
 goal: {xyz: [-0.025, 0.0, 0.322], rpy: [1.5707963, 0.0, 1.5707963]}
 # in front of the rail's end at the goal's height, then one straight slide along the rail
 final_action: {type: slide_in, via: [0.155, 0.0, 0.322]}

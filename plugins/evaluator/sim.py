@@ -6,8 +6,6 @@ with a seed of its own, so its outcome does not depend on which episodes ran bef
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
-
 import numpy as np
 from tqdm import tqdm
 
@@ -30,37 +28,26 @@ def episode_seed(seed: int, episode: int) -> int:
 class SimEvaluator(EvaluatorPlugin):
     version = "1"
 
-    @dataclass(frozen=True)
-    class Options:
-        max_steps: int = 40  # policy steps before an episode times out
-        progress_done: float = 0.95  # the move phase ends once the predicted progress exceeds this
-        settle_seconds: float = 1.0  # after the retract, before the success predicate
-        speed: float = 0.12  # m/s of the end effector while following the policy
-
-        def __post_init__(self):
-            check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
-            check(0.0 < self.progress_done <= 1.0, "progress_done", f"must be in (0, 1], got {self.progress_done}")
-            check(self.settle_seconds >= 0.0, "settle_seconds", f"must be >= 0, got {self.settle_seconds}")
-            check(self.speed > 0.0, "speed", f"must be > 0, got {self.speed}")
+    Options = Limits  # how each episode runs: steps, the progress threshold, settling, hand speed
 
     def evaluate(self, task: dict, robot: RobotPlugin, policy: PolicyRunner, grasp: GraspPlugin,
                  meshes: dict[str, Mesh], prompts: Prompts, episodes: int, seed: int,
                  record_video: bool, only: list[int] | None = None) -> EvalResult:
         """``only`` runs just those episode indices (the others are skipped, not run): episode 7 alone
         is the same episode as episode 7 of the whole run."""
-        o = self.opts
-        lim = Limits(o.max_steps, o.progress_done, o.settle_seconds, o.speed)
+        lim = self.opts
         world = SimWorld(task, robot=robot, particles=True)
         handle = robot.bind(world.model, world.data)
         starts = sample_scenes(task, episodes, held_out=True, seed=seed)
         indices = list(range(episodes)) if only is None else list(only)
+        check(all(0 <= i < episodes for i in indices), "only", f"episode indices must be in [0, {episodes}), got {indices}")
         results, video = [], None
         bar = tqdm(indices, desc=f"evaluate {task['name']} on {robot.label}", unit="episode")
         try:
             for i in bar:
                 rec = Recorder(world, record=record_video and i == indices[0])
-                policy.reset(episode_seed(seed, i))
-                ep = run_episode(world, handle, policy, grasp, meshes, prompts, starts[i], task, rec, lim)
+                ep = run_episode(world, handle, policy, grasp, meshes, prompts, starts[i], task, rec, lim,
+                                 policy_seed=episode_seed(seed, i))
                 results.append(ep)
                 if rec.frames:
                     video = np.stack(rec.frames)

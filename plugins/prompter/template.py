@@ -16,7 +16,7 @@ import numpy as np
 from plugins.common.palette import PALETTE, colour_blobs
 from registry.artifacts import Prompts
 from registry.contracts import PrompterPlugin
-from registry.options import check
+from registry.options import InputError, check
 
 _PREPS = ["on top of", "next to", "into", "onto", "under", "inside", "over", "in", "on", "beside"]
 _COLOURS = "|".join(PALETTE)
@@ -41,8 +41,9 @@ _VESSELS = {"water": "pitcher", "milk": "pitcher", "juice": "pitcher", "tea": "t
 _DEFAULT_FINAL = "completes the task {prep} the {target} in a single smooth motion"
 
 
-class PromptError(ValueError):
-    pass
+class PromptError(InputError):
+    """A base prompt (or the images beside it) the template cannot read; the message names the stage
+    ("prompter: ..."), the flow reports it as one line and exits with code 2."""
 
 
 def parse_base_prompt(base: str) -> dict[str, str | None]:

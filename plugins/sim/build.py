@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from plugins.sim import objects
+from plugins.sim.primitives import rgba
 from plugins.sim.camera import mj_camera_pose
 from plugins.sim.particles import add_particles
 from plugins.sim.task import target_pose
@@ -23,7 +24,7 @@ def add_object(spec: mujoco.MjSpec, body, obj: dict, prefix: str, mass: float | 
                friction: float = 1.0) -> None:
     """The object's convex parts as geoms ``<prefix>/<i>`` of ``body`` (mass split by volume)."""
     mat = f"{prefix}_mat"
-    spec.add_material(name=mat, rgba=objects.rgba(obj["color"]), specular=0.15, shininess=0.2, reflectance=0.0)
+    spec.add_material(name=mat, rgba=rgba(obj["color"]), specular=0.15, shininess=0.2, reflectance=0.0)
     parts = objects.parts(obj)
     vol = sum(p.volume for p in parts)
     for i, p in enumerate(parts):

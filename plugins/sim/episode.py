@@ -25,14 +25,23 @@ from plugins.sim.success import success
 from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
+from registry.options import check
 
 
 @dataclass(frozen=True)
 class Limits:
+    """How an episode runs (the options of ``evaluator=sim``)."""
+
     max_steps: int = 40  # policy steps before an episode times out
     progress_done: float = 0.95  # the move phase ends once the predicted progress exceeds this
     settle_seconds: float = 1.0  # after the retract, before the success predicate
     speed: float = 0.12  # m/s of the end effector while following the policy
+
+    def __post_init__(self):
+        check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
+        check(0.0 < self.progress_done <= 1.0, "progress_done", f"must be in (0, 1], got {self.progress_done}")
+        check(self.settle_seconds >= 0.0, "settle_seconds", f"must be >= 0, got {self.settle_seconds}")
+        check(self.speed > 0.0, "speed", f"must be > 0, got {self.speed}")
 
 
 def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next: np.ndarray, speed: float,
@@ -61,11 +70,12 @@ def holding(handle: RobotHandle, world, T_ee_obj: np.ndarray, tol: float = 0.02)
 
 
 def approach_and_grasp(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
-                       meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits):
+                       meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits, policy_seed: int):
     """Grasp the object; ``(T_ee_obj, None)`` when held, else ``(None, failed Episode)``."""
     T_world_target = world.pose("target")  # observed once: the target stays still
     rel0 = se3.inv(T_world_target) @ world.pose("grasp")
     plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
+    policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the plan's first
     final_world = np.stack([T_world_target @ T for T in plan[-5:]])
     grasps = grasp.propose(meshes[prompts.grasp], world.pose("grasp"), meshes[prompts.target], T_world_target,
                            final_world, handle.gripper)
@@ -133,13 +143,16 @@ def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T
 
 
 def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin, meshes: dict[str, Mesh],
-                prompts: Prompts, T_world_start: np.ndarray, task: dict, rec: Recorder, lim: Limits) -> Episode:
+                prompts: Prompts, T_world_start: np.ndarray, task: dict, rec: Recorder, lim: Limits,
+                policy_seed: int) -> Episode:
+    """One episode; the policy is reset with ``policy_seed`` before the plan and again before the loop."""
+    policy.reset(policy_seed)
     mujoco.mj_resetData(world.model, world.data)
     handle.reset()
     world.set_pose("grasp", T_world_start)
     world.fill_particles()
     world.settle(0.3)
-    T_ee_obj, failed = approach_and_grasp(world, handle, policy, grasp, meshes, prompts, rec, lim)
+    T_ee_obj, failed = approach_and_grasp(world, handle, policy, grasp, meshes, prompts, rec, lim, policy_seed)
     if failed:
         return failed
     steps, failed = manipulate(world, handle, policy, T_ee_obj, rec, lim)

@@ -6,7 +6,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from plugins.sim import objects
+from plugins.sim.primitives import rgba
+from plugins.sim.vessels import vessel_dims
 
 
 def add_particles(worldbody, cfg: dict, n: int) -> None:
@@ -19,7 +20,7 @@ def add_particles(worldbody, cfg: dict, n: int) -> None:
         # instead of the spheres rolling out down the tilted pitcher like balls down a chute
         j.damping[0] = float(cfg["damping"])  # the linear term (mujoco 4 allows a polynomial)
         b.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], mass=float(cfg["mass"]),
-                   rgba=objects.rgba(cfg["color"]), friction=[float(cfg["friction"]), 0.005, 0.0001],
+                   rgba=rgba(cfg["color"]), friction=[float(cfg["friction"]), 0.005, 0.0001],
                    condim=3, priority=1)  # the particles' friction wins over the vessel's (MuJoCo takes the max)
 
 
@@ -33,7 +34,7 @@ def fill_positions(vessel: dict, radius: float, n: int) -> np.ndarray:
     """Rest positions (n x 3, the vessel's frame) of ``n`` spheres in layers from the vessel's bottom up,
     each layer a ring touching the wall."""
     r = float(radius)
-    v = objects.vessel_dims(vessel)
+    v = vessel_dims(vessel)
     r_in = v["bottom"] - v["wall"]
     rr = max(r_in - 1.1 * r, 0.0)
     ring = max(1, min(6, int(2 * np.pi * rr / (2.2 * r))))  # particles per layer

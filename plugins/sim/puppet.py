@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from plugins.robot.motion import min_jerk
 from plugins.sim import objects
+from plugins.sim.primitives import COLORS, rgba
 from plugins.sim.task import goal_pose, load_task
 from registry import se3
 
@@ -207,9 +208,9 @@ def inject_failure(poses: dict[str, np.ndarray], kind: str, rng: np.random.Gener
         rec: dict = {"start": k}
         if rng.uniform() < 0.5:
             own = load_task(task, require_success=False)["grasp"]["color"] if task is not None else None
-            names = [c for c in objects.COLORS if c not in ("black", own)]
+            names = [c for c in COLORS if c not in ("black", own)]
             c = names[int(rng.integers(len(names)))]
-            rec.update(color=c, rgba=list(objects.rgba(c)))
+            rec.update(color=c, rgba=list(rgba(c)))
         else:
             rec.update(scale=float(rng.choice([rng.uniform(0.55, 0.75), rng.uniform(1.3, 1.6)])))
         info["morph"] = rec

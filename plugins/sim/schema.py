@@ -8,6 +8,7 @@ from typing import Optional, Union
 import numpy as np
 
 from plugins.sim import objects
+from plugins.sim.primitives import COLORS
 from plugins.sim.camera import DEFAULT_CAMERA
 from registry.options import check, did_you_mean
 
@@ -22,11 +23,18 @@ Colour = Union[str, tuple[float, ...]]
 
 def _colour(value, key: str) -> None:
     if isinstance(value, str):
-        check(value in objects.COLORS, key,
-              f"unknown colour '{value}'{did_you_mean(value, objects.COLORS)} (known: {', '.join(objects.COLORS)})")
+        check(value in COLORS, key,
+              f"unknown colour '{value}'{did_you_mean(value, COLORS)} (known: {', '.join(COLORS)})")
     else:
         check(len(value) in (3, 4) and all(0.0 <= c <= 1.0 for c in value), key,
               f"an RGB(A) colour is 3 or 4 values in [0, 1], got {list(value)}")
+
+
+def _object(type_: str, color) -> None:
+    """An object of the library, in a colour the prompter can name."""
+    check(type_ in objects.BUILDERS, "type", f"unknown object type '{type_}'"
+          f"{did_you_mean(type_, objects.BUILDERS)} (known: {', '.join(objects.BUILDERS)})")
+    _colour(color, "color")
 
 
 @dataclass(frozen=True)
@@ -46,15 +54,13 @@ class Grasped:
     name: str
     type: str
     color: Colour = "gray"
-    dims: dict = field(default_factory=dict)  # the builder's shape parameters (plugins/sim/objects.py)
+    dims: dict = field(default_factory=dict)  # the builder's shape parameters (plugins/sim/objects.py BUILDERS)
     mass: float = 0.15  # kg
     friction: float = 1.0
     condim: int = 4
 
     def __post_init__(self):
-        check(self.type in objects.BUILDERS, "type", f"unknown object type '{self.type}'"
-              f"{did_you_mean(self.type, objects.BUILDERS)} (known: {', '.join(objects.BUILDERS)})")
-        _colour(self.color, "color")
+        _object(self.type, self.color)
         check(self.mass > 0, "mass", f"must be > 0, got {self.mass}")
         check(self.friction > 0, "friction", f"must be > 0, got {self.friction}")
         check(self.condim in (1, 3, 4, 6), "condim", f"must be 1, 3, 4 or 6, got {self.condim}")
@@ -72,9 +78,7 @@ class Target:
     friction: float = 1.0
 
     def __post_init__(self):
-        check(self.type in objects.BUILDERS, "type", f"unknown object type '{self.type}'"
-              f"{did_you_mean(self.type, objects.BUILDERS)} (known: {', '.join(objects.BUILDERS)})")
-        _colour(self.color, "color")
+        _object(self.type, self.color)
         check(self.friction > 0, "friction", f"must be > 0, got {self.friction}")
 
 

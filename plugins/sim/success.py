@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plugins.sim import objects
+from plugins.sim.vessels import inside
 from plugins.sim.task import POSE_TOLERANCES, goal_pose, load_task
 from registry import se3
 
@@ -48,6 +48,6 @@ def success(task: dict, world, settle: float = 0.0) -> tuple[bool, dict[str, flo
         p = world.particle_positions()
         T_wt = world.pose("target")
         p_t = (p - T_wt[:3, 3]) @ T_wt[:3, :3]
-        err["particles_inside"] = float(objects.inside(task["target"], p_t).mean())
+        err["particles_inside"] = float(inside(task["target"], p_t).mean())
         ok = ok and err["particles_inside"] >= float(tol["particles_inside"])
     return bool(ok), err

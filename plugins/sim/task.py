@@ -25,7 +25,7 @@ import numpy as np
 from plugins.sim import objects
 from plugins.sim.schema import FINAL_ACTIONS, POSE_TOLERANCES, RELEASES, TOLERANCES, Task
 from registry import se3
-from registry.options import ConfigError, _coerce, did_you_mean, plain
+from registry.options import ConfigError, coerce, did_you_mean, plain
 
 GOAL_MARGIN = 0.02  # metres beyond the target's bounds (plus the grasped object's reach) a goal may lie
 __all__ = ["FINAL_ACTIONS", "GOAL_MARGIN", "POSE_TOLERANCES", "RELEASES", "TOLERANCES", "Task", "goal_pose",
@@ -61,7 +61,7 @@ def _build(cls: type, values: Any, path: str) -> Any:
     for k, v in values.items():
         sub = _dataclass_of(hints[k])
         if sub is None:
-            kwargs[k] = _coerce(v, hints[k], _join(path, k))
+            kwargs[k] = coerce(v, hints[k], _join(path, k))
         else:  # a block; None where it is optional
             optional = v is None and type(None) in typing.get_args(hints[k])
             kwargs[k] = None if optional else _build(sub, v, _join(path, k))

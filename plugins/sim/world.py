@@ -144,10 +144,8 @@ class SimWorld:
     # ------------------------------------------------------------------------------------ rendering
     def _render(self, camera: str = "zed", rgb: bool = True, depth: bool = False, seg: bool = False,
                 decorate: Callable | None = None, effects: dict | None = None) -> dict:
-        alter = None
-        if effects:
-            def alter(scn):
-                render.apply_effects(self.model, self.data, scn, self._bid["grasp"], effects)
+        def alter(scn):
+            render.apply_effects(self.model, self.data, scn, self._bid["grasp"], effects)
         with render.GL_LOCK:
             if self._renderer is None:
                 try:
@@ -156,7 +154,7 @@ class SimWorld:
                     render.release_gl()
                     raise
             return render.render_views(self._renderer, self.data, camera, rgb=rgb, depth=depth, seg=seg,
-                                       decorate=decorate, effects=alter)
+                                       decorate=decorate, effects=alter if effects else None)
 
     def render(self, decorate: Callable | None = None, effects: dict | None = None) -> RGBD:
         """RGB and metric z-depth (float32 metres, 0 where nothing / beyond ``MAX_DEPTH``) of ``zed``."""

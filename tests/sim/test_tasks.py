@@ -6,6 +6,8 @@ import pytest
 import conf
 from plugins.prompter.template import TemplatePrompter
 from plugins.sim import objects
+from plugins.sim.shapes import hook_seat
+from plugins.sim.vessels import inside
 from plugins.sim.puppet import final_motion, puppet_path, via_pose
 from plugins.sim.scenes import sample_scenes
 from plugins.sim.success import success
@@ -96,7 +98,7 @@ def test_book_and_hanger_slide_in_without_touching_the_target():
 def test_hang_goal_puts_the_hook_over_the_rail():
     task = conf.load("task", "hang")
     rail_top = task["target"]["dims"]["height"] + task["target"]["dims"]["bar"] / 2
-    seat = objects.hook_seat(task["grasp"])  # the point under the hook's top bar
+    seat = hook_seat(task["grasp"])  # the point under the hook's top bar
     p = (goal_pose(task) @ np.append(seat, 1.0))[:3]
     assert p[1] == pytest.approx(0.0, abs=1e-6)  # over the rail's axis
     assert 0.0 < p[2] - rail_top < 0.02  # just above it: released, it drops onto the rail
@@ -126,7 +128,7 @@ def test_water_fills_the_pitcher_and_counts_in_the_cup():
     w.fill_particles()
     w.settle(0.5)
     T = w.pose("grasp")
-    in_pitcher = objects.inside(task["grasp"], (w.particle_positions() - T[:3, 3]) @ T[:3, :3])
+    in_pitcher = inside(task["grasp"], (w.particle_positions() - T[:3, 3]) @ T[:3, :3])
     assert in_pitcher.all()
     ok, err = success(task, w)
     assert not ok and err["particles_inside"] == 0.0
@@ -144,9 +146,9 @@ def test_water_fills_the_pitcher_and_counts_in_the_cup():
 def test_vessel_cavity():
     cup = {"type": "teacup", "dims": {"radius": 0.045, "height": 0.06, "wall": 0.005}}
     pts = np.array([[0.0, 0.0, 0.03], [0.039, 0.0, 0.03], [0.05, 0.0, 0.03], [0.0, 0.0, 0.07]])
-    assert objects.inside(cup, pts).tolist() == [True, True, False, False]
+    assert inside(cup, pts).tolist() == [True, True, False, False]
     with pytest.raises(ValueError, match="cavity"):
-        objects.inside({"type": "book"}, pts)
+        inside({"type": "book"}, pts)
 
 
 def test_prompter_reads_a_substance_as_its_vessel():
@@ -154,3 +156,14 @@ def test_prompter_reads_a_substance_as_its_vessel():
 
     assert parse_base_prompt("Pour water into the teacup")["grasp"] == "water"
     assert _VESSELS["water"] == "pitcher"
+
+
+def test_prompter_errors_are_input_errors_naming_the_stage():
+    from plugins.prompter.template import PromptError, TemplatePrompter, parse_base_prompt
+    from registry.options import InputError
+
+    assert issubclass(PromptError, InputError)
+    with pytest.raises(InputError, match="^prompter: cannot read"):
+        parse_base_prompt("hello")
+    with pytest.raises(InputError, match="^prompter: cannot tell the colours"):
+        TemplatePrompter().expand("place the mug on the coaster", [])

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from plugins.sim import objects
+from plugins.sim.primitives import COLORS, rgba
 from plugins.sim.scenes import sample_scenes
 from plugins.sim.success import success
 from plugins.sim.task import goal_pose, target_pose
@@ -31,7 +32,7 @@ def test_object_library_is_convex_parts(task):
     assert hi[0] > task["grasp"]["dims"]["radius"] + 0.02  # handle along +x
     cm = objects.mesh(task["target"])
     assert cm.bounds[0, 2] == pytest.approx(0.0) and cm.bounds[1, 2] == pytest.approx(0.30)
-    assert np.allclose(objects.rgba("purple")[:3], objects.COLORS["purple"][:3])
+    assert np.allclose(rgba("purple")[:3], COLORS["purple"][:3])
     with pytest.raises(ValueError):
         objects.parts({"type": "teapot"})
 

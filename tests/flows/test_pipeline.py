@@ -1,0 +1,72 @@
+"""A toy DAG on the real machinery (Prefect, the artifact store), in a fresh state directory: a cold run
+computes every node, a rerun none, a deleted side file (a checkpoint) reruns its node only, and a
+per-scene node gets its own scene's input while a gathering node gets the list."""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+SCRIPT = textwrap.dedent('''
+    import json, sys
+    from pathlib import Path
+    from flows.env import configure
+    configure()
+    from prefect import flow
+    from flows.cache import ArtifactStore, NodeLog
+    from flows.dag import Node, Pipeline, validate
+
+    class Settings:
+        def name(self, kind): return "none"
+        def options(self, kind): return {}
+        def plugin(self, kind): return None
+        def step_config(self, section): return {"scale": 10}
+
+    def make(config, scene):
+        return scene * config["scale"]
+
+    def write(filter, made, out_path):
+        Path(out_path).write_text(str(sum(made)))
+        return {"n": len(made)}
+
+    def read(config, written):
+        return Path(written["path"]).read_text()
+
+    DAG = [Node("made", make, config="c", inputs=("scene",), per_scene=True),
+           Node("written", write, kind="filter", inputs=("made",), side_file=".txt"),
+           Node("read", read, config="c", inputs=("written",))]
+    validate(DAG, {"scene"})
+    log = NodeLog()
+    store = ArtifactStore(Path(sys.argv[1]) / "artifacts")
+    run = flow(name="toy")(lambda: Pipeline(DAG, store, Settings(), lambda s: {"scene": s},
+                                            n_scenes=lambda refs: 3, log=log).run())
+    refs = run()
+    print(json.dumps({"read": refs["read"].load(), "made": [r.load() for r in refs["made"]],
+                      "hits": {r.node: r.hit for r in log.records if r.node != "made"},
+                      "made_hits": sum(r.hit for r in log.records if r.node == "made"),
+                      "side": str(store.path("written", refs["written"].key, ".txt"))}))
+''')
+
+
+def _run(tmp_path):
+    env = {**os.environ, "MARIONETTE_HOME": str(tmp_path / "state"), "PREFECT_HOME": str(tmp_path / "state" / "p"),
+           "PREFECT_LOCAL_STORAGE_PATH": str(tmp_path / "state" / "p" / "results")}
+    script = tmp_path / "toy_dag.py"  # a file: calls are keyed by their source
+    script.write_text(SCRIPT)
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / "state")], capture_output=True, text=True,
+                         env=env, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_toy_dag_caches_and_side_files_are_part_of_the_entry(tmp_path):
+    cold = _run(tmp_path)
+    assert cold["made"] == [0, 10, 20] and cold["read"] == "30"
+    assert cold["made_hits"] == 0 and not any(cold["hits"].values())
+    again = _run(tmp_path)
+    assert again["made_hits"] == 3 and all(again["hits"].values())
+    os.unlink(again["side"])  # the checkpoint is gone: its record must not be trusted
+    third = _run(tmp_path)
+    assert third["hits"] == {"filter": False, "read": True}  # the same key downstream: not recomputed
+    assert third["read"] == "30" and third["made_hits"] == 3
+    assert os.path.exists(third["side"])

@@ -1,0 +1,269 @@
+"""One evaluation episode (plugins/sim/episode.py) and its planning (plugins/sim/planning.py).
+
+Planning: unit tests on a toy handle (a free-flying hand: q = position + rotation vector, IK exact
+within a reach, an optional "wrist flip" that makes IK jump to another branch past a plane).
+Episodes: every failure cause made to happen by construction, on the gantry robot (tests/robot/gantry.py,
+the robot contract alone; its analytic IK keeps these fast)."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from plugins.sim.planning import PREGRASP, choose_grasp, plan_open_loop, reachable_along, still_predicted
+from registry import se3
+from registry.artifacts import Grasp
+from tests.sim.scripted import CAUSES, ConstantPolicy, KeyframePolicy, NoGrasps, evaluator, place_task
+
+
+# ------------------------------------------------------------------------------------------ toy handle
+class ToyHandle:
+    """Only what planning.py uses: ``fk``, ``ik`` and ``home_q``. Reaches every pose within ``reach`` of
+    the origin; past ``flip_x`` (if given) IK answers on another branch (q[3] += ``flip``), so the
+    joint vector jumps there."""
+
+    def __init__(self, reach: float = 1.0, flip_x: float | None = None, flip: float = 3.0,
+                 unreachable=lambda T: False):
+        self.reach, self.flip_x, self.flip, self.unreachable = reach, flip_x, flip, unreachable
+        self.home_q = np.zeros(6)
+        self.ik_calls = 0
+
+    def fk(self, q):
+        q = np.asarray(q, float)
+        return se3.make(Rotation.from_rotvec(q[3:]).as_matrix(), q[:3])
+
+    def ik(self, T, q_init=None):
+        self.ik_calls += 1
+        p = T[:3, 3]
+        if np.linalg.norm(p) > self.reach or self.unreachable(T):
+            return None
+        q = np.concatenate([p, Rotation.from_matrix(T[:3, :3]).as_rotvec()])
+        if self.flip_x is not None and p[0] > self.flip_x:
+            q[3] += self.flip  # q is no longer fk-consistent: only the jump matters here
+        return q
+
+
+def grasp_at(x: float, score: float = 1.0) -> Grasp:
+    """A grasp whose frame sits ``x`` m along the object's x axis, aligned with the object (so the toy
+    joint vector of a grasp is its position: the pre-grasp lies 10 cm along -z)."""
+    return Grasp(T_obj_ee=se3.trans(x, 0.0, 0.0), width=0.03, score=score)
+
+
+def never(q):
+    return False
+
+
+OBJ = se3.trans(0.3, 0.0, 0.0)
+STILL_PATH = np.stack([OBJ])  # the object stays put: only the grasp pose itself must be reachable
+
+
+def test_choose_grasp_takes_the_best_reachable_collision_free_one():
+    h = ToyHandle()
+    grasps = [grasp_at(0.0, 3.0), grasp_at(0.05, 2.0), grasp_at(0.10, 1.0)]
+    g, q_pre, q_grasp = choose_grasp(h, grasps, OBJ, STILL_PATH, never)
+    assert g is grasps[0]
+    T_ee = OBJ @ g.T_obj_ee
+    assert np.allclose(h.fk(q_grasp), T_ee) and np.allclose(h.fk(q_pre), T_ee @ se3.trans(z=-PREGRASP))
+
+    # the arm would collide at the first grasp's configurations: the second is chosen
+    first_q = h.ik(OBJ @ grasps[0].T_obj_ee)
+    hits = []
+
+    def avoid(q):
+        hits.append(q)
+        return bool(np.allclose(q, first_q))
+
+    g, _, q_grasp = choose_grasp(h, grasps, OBJ, STILL_PATH, avoid)
+    assert g is grasps[1] and not np.allclose(q_grasp, first_q)
+    assert hits, "avoid() was never consulted"
+
+    # the first is out of reach: the second
+    h2 = ToyHandle(unreachable=lambda T: abs(T[0, 3] - 0.3) < 1e-9)
+    g, _, _ = choose_grasp(h2, grasps, OBJ, STILL_PATH, never)
+    assert g is grasps[1]
+
+
+def test_choose_grasp_checks_the_path_and_pregrasp():
+    grasps = [grasp_at(0.0, 2.0), grasp_at(0.05, 1.0)]
+    # the planned path carries the object to x = -0.97: grasp 0's hand ends there, out of a 0.95 m
+    # reach; grasp 1's hand, 5 cm along +x, ends at -0.92: inside
+    path = np.stack([OBJ, se3.trans(-0.97, 0.0, 0.0)])
+    g, _, _ = choose_grasp(ToyHandle(reach=0.95), grasps, OBJ, path, never)
+    assert g is grasps[1]
+    g, _, _ = choose_grasp(ToyHandle(reach=0.99), grasps, OBJ, path, never)
+    assert g is grasps[0]
+    # every grasp's pre-grasp (10 cm back along the approach: z = -0.1) out of reach: None
+    h_pre = ToyHandle(unreachable=lambda T: T[2, 3] < -0.05)
+    assert choose_grasp(h_pre, grasps, OBJ, STILL_PATH, never) is None
+    # nothing reachable at all: None
+    assert choose_grasp(ToyHandle(reach=0.1), grasps, OBJ, STILL_PATH, never) is None
+    assert choose_grasp(ToyHandle(), [], OBJ, STILL_PATH, never) is None
+
+
+def test_choose_grasp_falls_back_to_the_one_nearest_home():
+    """No grasp in a configuration near home (``near_home`` m/rad of any joint): the reachable one whose
+    pre-grasp is nearest home, whatever its rank."""
+    h = ToyHandle(reach=10.0)
+    obj = se3.trans(2.0, 0.0, 0.0)
+    grasps = [grasp_at(1.5, 3.0), grasp_at(0.0, 2.0), grasp_at(0.8, 1.0)]  # hands at x = 3.5, 2.0, 2.8
+    g, q_pre, _ = choose_grasp(h, grasps, obj, np.stack([obj]), never, near_home=1.6)
+    assert g is grasps[1]
+    assert np.abs(q_pre - h.home_q).max() >= 1.6
+    # with a looser bound the best-scored one is near enough
+    g, _, _ = choose_grasp(h, grasps, obj, np.stack([obj]), never, near_home=10.0)
+    assert g is grasps[0]
+    # a near-home grasp, even ranked last, beats the fallback
+    grasps.append(grasp_at(-1.0, 0.5))  # hand at x = 1.0
+    g, _, _ = choose_grasp(h, grasps, obj, np.stack([obj]), never, near_home=1.6)
+    assert g is grasps[3]
+
+
+def test_reachable_along_subdivides_and_rejects_jumps():
+    h = ToyHandle(reach=2.0)
+    q0 = h.ik(se3.trans(0.0, 0.0, 0.5))
+    path = [se3.trans(0.3, 0.0, 0.5), se3.trans(0.6, 0.0, 0.5) @ se3.rot("z", 1.0)]
+    h.ik_calls = 0
+    q = reachable_along(h, q0, path)
+    assert q is not None and np.allclose(h.fk(q), path[-1])
+    assert h.ik_calls >= int(0.6 / 0.03)  # long steps subdivided (3 cm / 0.25 rad)
+    # past x = 0.45 IK lands on another branch (a jump of 3 rad): rejected, unless the jump is allowed
+    flip = ToyHandle(reach=2.0, flip_x=0.45, flip=3.0)
+    assert reachable_along(flip, q0, path) is None
+    assert reachable_along(flip, q0, path, max_jump=3.5) is not None
+    assert reachable_along(ToyHandle(reach=2.0, flip_x=0.45, flip=0.9), q0, path) is not None
+    # a pose out of reach along the way
+    assert reachable_along(ToyHandle(reach=0.55), q0, path) is None
+    # no poses: the start itself
+    assert np.array_equal(reachable_along(h, q0, []), q0)
+
+
+@pytest.mark.parametrize("dx,deg,expected", [(0.0, 0.0, True), (0.009, 0.0, True), (0.011, 0.0, False),
+                                             (0.0, 2.9, True), (0.0, 3.1, False), (0.009, 2.9, True)])
+def test_still_predicted_thresholds(dx, deg, expected):
+    rel = se3.trans(0.1, -0.2, 0.05) @ se3.rot("z", 0.4)
+    pred = np.stack([rel @ se3.trans(dx, 0.0, 0.0) @ se3.rot("y", np.radians(deg)), se3.trans(5.0)])
+    assert bool(still_predicted(rel, pred)) is expected  # only the first predicted pose counts
+    assert still_predicted(rel, pred, tol_m=0.02, tol_deg=5.0)
+
+
+def test_plan_open_loop_stops_when_done_and_still():
+    G = se3.trans(0.0, 0.0, 0.015)
+    pol = KeyframePolicy(place_task(), step=0.03)
+    rel0 = se3.trans(0.1, 0.35, 0.0) @ se3.rot("z", 1.0)
+    plan = plan_open_loop(pol, rel0, 0.95, 200)
+    assert np.allclose(plan[0], rel0) and 10 < len(plan) < 200
+    assert se3.distance(plan[-1], G)[0] < 1e-9
+    steps = [se3.distance(a, b)[0] for a, b in zip(plan[:-1], plan[1:])]
+    assert max(steps) <= 0.03 + 1e-9
+    # never done: max_steps poses after the start
+    pol.reset(0)
+    assert len(plan_open_loop(pol, rel0, 1.0, 5)) == 6
+    # done at once (progress 1, predicts where the object is): the start alone
+    assert len(plan_open_loop(ConstantPolicy(lambda rel: rel, 1.0), rel0, 0.95, 40)) == 1
+    # progress past the threshold but still moving: not done
+    moving = ConstantPolicy(lambda rel: rel @ se3.trans(0.05), 1.0)
+    assert len(plan_open_loop(moving, rel0, 0.95, 7)) == 8
+
+
+# ------------------------------------------------------------------------------------ failure causes
+def run(task, meshes, prompts, policy, grasp, robot=None, seed=0, **opts):
+    from tests.robot.gantry import GantryRobot
+
+    ev = evaluator(**opts)
+    res = ev.evaluate(task, robot or GantryRobot(force=3.0), policy, grasp, meshes, prompts, episodes=1,
+                      seed=seed, record_video=False)
+    (ep,) = res.episodes
+    assert ep.cause in CAUSES | {""} and ep.success == (ep.cause == "")
+    return ep
+
+
+def test_cause_grasp_failed_without_grasps(place):
+    task, meshes, prompts = place
+    pol = KeyframePolicy(task)
+    ep = run(task, meshes, prompts, pol, NoGrasps())
+    assert (ep.success, ep.cause, ep.steps) == (False, "grasp_failed", 0)
+    assert ep.final_error == {"grasps": 0.0}
+
+
+def test_cause_ik_unreachable_when_sent_out_of_reach(place, grasp):
+    """The policy carries the object 3 m away: no grasp can be carried along the planned path."""
+    task, meshes, prompts = place
+    far = ConstantPolicy(lambda rel: se3.trans(3.0, 3.0, 0.5) @ rel, 0.0)
+    ep = run(task, meshes, prompts, far, grasp)
+    assert (ep.success, ep.cause, ep.steps) == (False, "ik_unreachable", 0)
+    assert ep.final_error["grasps"] > 0  # there were grasps, none reachable along the way
+
+
+def test_cause_timeout_when_never_done(place, grasp):
+    task, meshes, prompts = place
+    still = ConstantPolicy(lambda rel: rel, 0.5)  # holds the object where it is, never past 0.95
+    ep = run(task, meshes, prompts, still, grasp, max_steps=3)
+    assert (ep.success, ep.cause, ep.steps) == (False, "timeout", 3)
+    assert ep.final_error["progress"] == pytest.approx(0.5)
+
+
+def test_cause_predicate_missed_when_done_at_once(place, grasp):
+    """Done right after the grasp (progress 1, the current pose predicted): the object is released
+    where it stood, far from the goal."""
+    task, meshes, prompts = place
+    done = ConstantPolicy(lambda rel: rel, 1.0)
+    ep = run(task, meshes, prompts, done, grasp)
+    assert (ep.success, ep.cause, ep.steps) == (False, "predicate_missed", 1)
+    assert ep.final_error["xy_err"] > 0.2  # still at its start, 0.28 m or more from the goal
+
+
+def test_cause_slip_with_a_heavy_slippery_object(place, grasp):
+    """A 20 kg mug with almost no friction: the first policy step (a lift to 8 cm) leaves it behind."""
+    task, meshes, prompts = place
+    heavy = copy.deepcopy(task)
+    heavy["grasp"]["mass"], heavy["grasp"]["friction"] = 20.0, 0.05
+
+    def lifted(rel):
+        up = rel.copy()
+        up[2, 3] = 0.08  # a fixed height: the open-loop plan stays there, within reach
+        return up
+
+    lift = ConstantPolicy(lifted, 0.0)
+    ep = run(heavy, meshes, prompts, lift, grasp)
+    assert (ep.success, ep.cause, ep.steps) == (False, "slip", 1)
+    # the task's own mug is held through the same lift (and then the policy never finishes)
+    ep = run(task, meshes, prompts, lift, grasp, max_steps=3)
+    assert (ep.success, ep.cause, ep.steps) == (False, "timeout", 3)
+
+
+class EventPolicy(KeyframePolicy):
+    """The oracle, logging its resets and predictions (and, from the test, where the loop starts)."""
+
+    def __init__(self, task):
+        self.events: list[str] = []
+        super().__init__(task)
+        self.events.clear()
+
+    def reset(self, seed):
+        super().reset(seed)
+        self.events.append("reset")
+
+    def predict(self, rel):
+        self.events.append("predict")
+        return super().predict(rel)
+
+
+def test_closed_loop_starts_from_a_reset_policy(place, grasp, monkeypatch):
+    import plugins.sim.episode as episode
+
+    task, meshes, prompts = place
+    pol = EventPolicy(task)
+    manipulate = episode.manipulate
+
+    def marked(*args, **kwargs):
+        pol.events.append("loop")
+        return manipulate(*args, **kwargs)
+
+    monkeypatch.setattr(episode, "manipulate", marked)
+    run(task, meshes, prompts, pol, grasp, max_steps=2)
+    assert pol.events[0] == "reset" and "loop" in pol.events
+    before = pol.events[:pol.events.index("loop")]
+    assert "predict" in before  # the plan asked the policy
+    assert before[-1] == "reset", before  # ... and the loop starts as after a reset

@@ -1,0 +1,100 @@
+"""evaluator=sim end to end on the gantry (tests/robot/gantry.py: a robot written against the contract
+alone), with scripted policies (tests/sim/scripted.py) and the real antipodal grasp planner: a whole
+episode of the place task succeeds; episodes are independent of each other and of the order they run in.
+
+The gantry closes its fingers fast (20 N per finger by default): on a 6 mm mug wall they tunnel through,
+so these tests close at 3 N and ask the planner for grasps across the whole mug (min_width 3 cm)."""
+from __future__ import annotations
+
+import numpy as np
+
+from plugins.evaluator.sim import episode_seed
+from plugins.sim.scenes import sample_scenes
+from plugins.sim.task import goal_pose, target_pose
+from registry import se3
+from registry.artifacts import EvalResult
+from tests.robot.gantry import GantryRobot
+from tests.sim.scripted import CAUSES, KeyframePolicy, evaluator, place_task
+
+N = 3  # the last episode index of the independence run (N + 1 episodes)
+
+
+
+
+def gantry():
+    return GantryRobot(force=3.0)
+
+
+def episodes_of(seeds):
+    """The reset seeds, one per episode (a repeated reset within an episode counts once)."""
+    return [s for k, s in enumerate(seeds) if k == 0 or seeds[k - 1] != s]
+
+
+def outcome(ep):
+    return ep.success, ep.cause, ep.steps, ep.final_error
+
+
+def test_gantry_places_the_mug_with_an_oracle_policy(place, grasp):
+    task, meshes, prompts = place
+    pol = KeyframePolicy(task)
+    res = evaluator().evaluate(task, gantry(), pol, grasp, meshes, prompts, episodes=1, seed=0,
+                               record_video=False)
+    assert isinstance(res, EvalResult) and res.robot == "gantry" and res.video is None
+    (ep,) = res.episodes
+    assert ep.cause in CAUSES | {""}
+    assert ep.success and ep.cause == "" and res.success_rate == 1.0, ep
+    # the path is ~0.6 m at <= 3 cm a step: it took the policy's steps, not a shortcut, nor the limit
+    assert 15 <= ep.steps < evaluator().opts.max_steps
+    tol = task["success"]
+    assert ep.final_error["xy_err"] < tol["xy_tol"] and ep.final_error["z_err"] < tol["z_tol"]
+    assert ep.final_error["tilt_deg"] < tol["tilt_tol_deg"]
+    assert episodes_of(pol.seeds) == [episode_seed(0, 0)]
+
+
+def test_episodes_are_independent_of_the_others_and_their_order(place, grasp):
+    """A noisy oracle whose noise is seeded only by ``reset``: episode N of a run of N + 1 episodes,
+    episode N alone on a fresh evaluator and episode N run before episode 1 all give one outcome."""
+    task, meshes, prompts = place
+    pol = KeyframePolicy(task, noise=0.003)
+    robot = gantry()
+    full = evaluator().evaluate(task, robot, pol, grasp, meshes, prompts, episodes=N + 1, seed=7,
+                                record_video=False).episodes
+    assert len(full) == N + 1
+    assert all(ep.cause in CAUSES | {""} for ep in full)
+    assert sum(ep.success for ep in full) >= N  # the oracle, even noisy, places the mug
+    assert episodes_of(pol.seeds) == [episode_seed(7, i) for i in range(N + 1)]
+    assert len(set(pol.seeds)) == N + 1  # one seed per episode
+
+    pol.seeds.clear()
+    alone = evaluator().evaluate(task, robot, pol, grasp, meshes, prompts, episodes=N + 1, seed=7,
+                                 record_video=False, only=[N, 1]).episodes
+    assert episodes_of(pol.seeds) == [episode_seed(7, N), episode_seed(7, 1)]
+    assert outcome(alone[0]) == outcome(full[N])
+    assert outcome(alone[1]) == outcome(full[1])
+    # the outcomes differ between episodes (other scenes, other noise): the comparison is not vacuous
+    assert len({repr(ep.final_error) for ep in full}) == N + 1
+
+
+def test_episode_seed():
+    assert episode_seed(0, 3) == episode_seed(0, 3)
+    seeds = {episode_seed(s, i) for s in range(4) for i in range(50)}
+    assert len(seeds) == 200  # neither (seed, i) -> seed + i nor any other collision here
+    assert episode_seed(1, 0) != episode_seed(0, 1)
+    assert all(isinstance(s, int) and 0 <= s < 2 ** 32 for s in seeds)
+
+
+def test_noise_follows_the_reset_seed_alone():
+    task = place_task()
+    rel0 = se3.inv(target_pose(task)) @ sample_scenes(task, 1, held_out=True, seed=0)[0]
+    pol = KeyframePolicy(task, noise=0.003)
+
+    def first(seed, warmup=0):
+        pol.reset(seed)
+        for _ in range(warmup):
+            pol.predict(rel0)
+        pol.reset(seed)
+        return pol.predict(rel0)[0]
+
+    assert np.array_equal(first(5), first(5, warmup=3))
+    assert not np.allclose(first(5), first(6))
+    assert np.allclose(KeyframePolicy(task).predict(goal_pose(task))[0], goal_pose(task))
