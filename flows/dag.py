@@ -157,9 +157,25 @@ class Pipeline:
         self.params, self.n_scenes, self.measure = params, n_scenes, measure
         self.log = log or NodeLog()
         self._lock = threading.Lock()
+        self._identity: dict[str, dict] = {}
 
     # -- keys ---------------------------------------------------------------------------------------
+    def prepare(self) -> "Pipeline":
+        """Every node's code and plugin identity, and every plugin, made now, in one thread, before any
+        worker runs (hashing parses source, building imports it; CPython 3.11's parser is not safe to
+        run in several threads at once: "AST constructor recursion depth mismatch")."""
+        for node in self.dag:
+            self.identity(node)
+        for kind in kinds(self.dag):
+            self.settings.plugin(kind)
+        return self
+
     def identity(self, node: Node) -> dict:
+        if node.name not in self._identity:
+            self._identity[node.name] = self._compute_identity(node)
+        return self._identity[node.name]
+
+    def _compute_identity(self, node: Node) -> dict:
         s = self.settings
         ident: dict[str, Any] = {"call": registry.function_hash(node.call)}
         for k in ((node.kind,) if node.kind else ()) + node.uses:

@@ -144,12 +144,15 @@ def run(cfg: DictConfig) -> dict:
     nodes = NodeLog()
     t0 = time.perf_counter()
 
-    def dag_flow():
-        import registry
+    import registry
 
-        pipeline = Pipeline(DAG, store, Settings(cfg), params(cfg, task),
-                            n_scenes=lambda refs: len(refs["capture"].load().scenes),
-                            measure=lambda node: registry.metric(node.name), log=nodes)
+    pipeline = Pipeline(DAG, store, Settings(cfg), params(cfg, task),
+                        n_scenes=lambda refs: len(refs["capture"].load().scenes),
+                        measure=lambda node: registry.metric(node.name), log=nodes).prepare()
+    for node in DAG:  # metric entry points loaded here too, not in the workers
+        registry.metric(node.name)
+
+    def dag_flow():
         return pipeline.run()
 
     runner = flow(name=f"marionette-{cfg.task.name}", log_prints=False,

@@ -12,6 +12,7 @@ import importlib
 import importlib.metadata as md
 import importlib.util
 import inspect
+import threading
 from functools import lru_cache
 
 from registry.contracts import KINDS, Plugin
@@ -70,6 +71,12 @@ def load(kind: str, name: str, **options) -> Plugin:
 
 
 FIRST_PARTY = ("registry", "flows", "plugins")
+_PARSE = threading.Lock()  # CPython 3.11's parser is not thread-safe ("AST constructor recursion depth")
+
+
+def _parse(source: str) -> ast.AST:
+    with _PARSE:
+        return ast.parse(source)
 
 
 class CodeHashError(RuntimeError):
@@ -87,7 +94,7 @@ def _module_file(module_name: str) -> str:
 def _code_text(source: str) -> str:
     """The code of a module without comments and docstrings (``ast.unparse`` drops comments; docstrings
     are removed from the tree first), so a change of wording does not invalidate the cache."""
-    tree = ast.parse(source)
+    tree = _parse(source)
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
             body = node.body
@@ -162,7 +169,7 @@ def code_hash(module_name: str) -> str:
             raise CodeHashError(f"cannot read the source of module '{name}' ({path}): {e}") from None
         texts[name] = _code_text(source)
         is_pkg = path.endswith("__init__.py")
-        todo.extend(_imports(name, ast.parse(source), is_pkg, tops) - texts.keys())
+        todo.extend(_imports(name, _parse(source), is_pkg, tops) - texts.keys())
     digest = hashlib.sha256()
     for name in sorted(texts):
         digest.update(name.encode() + b"\0" + texts[name].encode() + b"\0")
