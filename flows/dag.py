@@ -157,7 +157,7 @@ class Pipeline:
         self.params, self.n_scenes, self.measure = params, n_scenes, measure
         self.log = log or NodeLog()
         self._lock = threading.Lock()
-        self._identity: dict[str, dict] = {}
+        self._identity: dict[Node, dict] = {}
 
     # -- keys ---------------------------------------------------------------------------------------
     def prepare(self) -> "Pipeline":
@@ -171,9 +171,9 @@ class Pipeline:
         return self
 
     def identity(self, node: Node) -> dict:
-        if node.name not in self._identity:
-            self._identity[node.name] = self._compute_identity(node)
-        return self._identity[node.name]
+        if node not in self._identity:
+            self._identity[node] = self._compute_identity(node)
+        return self._identity[node]
 
     def _compute_identity(self, node: Node) -> dict:
         s = self.settings
