@@ -66,22 +66,42 @@ def default_choice(group: str) -> str | None:
     return None
 
 
+def _plugin_of(group: str, choice: str) -> str | None:
+    """The plugin a config file names (``conf/robot/ur5.yaml`` names ``urdf``)."""
+    import yaml
+
+    path = CONF / group / f"{choice}.yaml"
+    if not path.exists():
+        return None
+    return str((yaml.safe_load(path.read_text()) or {}).get("name", choice))
+
+
 def _check_option(key: str, chosen: dict[str, str]) -> None:
-    """``grasp.n_sampels=5``: a plugin option that does not exist, named with the closest one (Hydra's own
-    message for it is a traceback-like block)."""
-    kind, option = key.split(".")[0], key.split(".")[1]
-    if kind not in KINDS:
-        return
-    name = chosen.get(kind) or default_choice(kind)
-    if name is None:
+    """``grasp.n_sampels=5`` or ``robot.ik.restart=3``: a plugin option that does not exist, named with
+    the closest one (Hydra's own message for it is a traceback-like block)."""
+    import dataclasses
+    import typing
+
+    kind, *path = key.split(".")
+    choice = chosen.get(kind) or default_choice(kind)
+    name = _plugin_of(kind, choice) if choice else None
+    if kind not in KINDS or name is None or path[0] == "name":
         return
     try:
-        fields = registry.options_fields(kind, name)
-    except registry.UnknownPlugin:
+        schema = registry.plugin_class(kind, name).Options
+    except (registry.UnknownPlugin, ImportError, TypeError):
         return
-    if option != "name" and option not in fields:
-        raise UsageError(f"{kind}.{option}: not an option of {kind} plugin '{name}'{did_you_mean(option, fields)} "
-                         f"(options: {', '.join(fields)})")
+    for depth, option in enumerate(path):
+        if not dataclasses.is_dataclass(schema):
+            return  # a free-form mapping or a list below here
+        fields = {f.name: f for f in dataclasses.fields(schema)}
+        if option not in fields:
+            where = ".".join([kind, *path[:depth + 1]])
+            raise UsageError(f"{where}: not an option of {kind} plugin '{name}'{did_you_mean(option, fields)} "
+                             f"(options: {', '.join(fields)})")
+        hint = typing.get_type_hints(schema).get(option)
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        schema = args[0] if args and dataclasses.is_dataclass(args[0]) else hint
 
 
 def main_guard(argv: list[str] | None = None) -> None:
