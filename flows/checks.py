@@ -10,7 +10,7 @@ from omegaconf import DictConfig
 
 import registry
 from flows import steps
-from flows.dag import Node, kinds
+from flows.dag import Node, Settings, kinds
 from flows.preflight import CONF
 from registry.options import ConfigError, InputError, check, parse, plain
 
@@ -32,7 +32,7 @@ class RunConfig:
 STEP_CONFIGS = {"calibrate": steps.CalibrateConfig, "keyframes": steps.KeyframeConfig, "eval": steps.EvalConfig}
 
 
-def before_work(cfg: DictConfig, dag: list[Node]) -> dict:
+def before_work(cfg: DictConfig, dag: list[Node], settings: Settings) -> dict:
     """Raise one of ``RUN_ERRORS`` for the first problem; return the task, validated, defaults filled."""
     from plugins.sim.task import load_task
 
@@ -42,11 +42,11 @@ def before_work(cfg: DictConfig, dag: list[Node]) -> dict:
     for section, schema in STEP_CONFIGS.items():
         parse(schema, plain(cfg[section]), section)
     for kind in kinds(dag):
-        options = {k: v for k, v in plain(cfg[kind]).items() if k != "name"}
-        registry.parse_options(kind, str(cfg[kind].name), options)
+        settings.options(kind)
     task = load_task(plain(cfg.task), source=str(CONF / "task" / f"{cfg.task.name}.yaml"))
-    # a robot whose description cannot be used fails here, not after the demos are made
-    registry.load("robot", str(cfg.robot.name), **{k: v for k, v in plain(cfg.robot).items() if k != "name"})
+    # a robot whose description cannot be used fails here, not after the demos are made (built once:
+    # the run uses this same instance)
+    settings.plugin("robot")
     return task
 
 

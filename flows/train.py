@@ -139,14 +139,15 @@ def run(cfg: DictConfig) -> dict:
     from flows import checks
     from flows.cache import ArtifactStore, NodeLog
 
-    task = checks.before_work(cfg, DAG)
+    settings = Settings(cfg)
+    task = checks.before_work(cfg, DAG, settings)
     store = ArtifactStore(Path(cfg.state_dir).absolute() / "artifacts")
     nodes = NodeLog()
     t0 = time.perf_counter()
 
     import registry
 
-    pipeline = Pipeline(DAG, store, Settings(cfg), params(cfg, task),
+    pipeline = Pipeline(DAG, store, settings, params(cfg, task),
                         n_scenes=lambda refs: len(refs["capture"].load().scenes),
                         measure=lambda node: registry.metric(node.name), log=nodes).prepare()
     for node in DAG:  # metric entry points loaded here too, not in the workers
