@@ -97,6 +97,8 @@ class Mesh:
     name: str
     vertices: np.ndarray  # V x 3 float64, object frame, metres
     faces: np.ndarray  # F x 3 int64
+    T_cam_mesh: np.ndarray | None = None  # where the capture's camera saw it (its reference pose), if known
+    truth: dict[str, Any] | None = None  # e.g. T_obj_mesh: the mesh frame in the true object's frame
 
     def to_trimesh(self):
         import trimesh
@@ -111,6 +113,7 @@ class PoseTrack:
     fps: float
     poses: dict[str, np.ndarray]  # name -> T x 4 x 4
     valid: dict[str, np.ndarray]  # name -> T bool
+    confidence: dict[str, np.ndarray] | None = None  # name -> T in [0, 1], where the tracker scores itself
     truth: dict[str, Any] | None = None  # the video's hidden record, passed along by the pipeline
 
 

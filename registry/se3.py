@@ -73,6 +73,11 @@ def resample(poses: np.ndarray, times: np.ndarray, new_times: np.ndarray) -> np.
     return out
 
 
+def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``points`` (N x 3, frame b) in frame a, for ``T = T_a_b``."""
+    return np.asarray(points) @ T[:3, :3].T + T[:3, 3]
+
+
 def rot(axis: str, angle: float) -> np.ndarray:
     return make(Rotation.from_euler(axis, angle))
 

@@ -4,13 +4,21 @@ from __future__ import annotations
 import numpy as np
 
 from plugins.sim import objects
+from registry import se3
 from registry.artifacts import Capture, Masks, Mesh
 from registry.contracts import MeshPlugin
 from registry.options import NoOptions
 
 
+def seen_at(capture: Capture, role: str) -> np.ndarray:
+    """The object's true pose in the stereo scene's camera (the oracle's reference pose)."""
+    tr = capture.truth
+    T_world_obj = (tr["T_world_grasp"][capture.stereo_scene] if role == "grasp" else tr["T_world_target"])
+    return se3.inv(np.asarray(tr["T_world_cam"])) @ np.asarray(T_world_obj, dtype=float)
+
+
 class SimMesh(MeshPlugin):
-    version = "1"
+    version = "2"
 
     Options = NoOptions
 
@@ -23,6 +31,7 @@ class SimMesh(MeshPlugin):
             if name in (role, obj["name"]):
                 m = objects.mesh(obj)
                 return Mesh(name=obj["name"], vertices=np.asarray(m.vertices, dtype=np.float64),
-                            faces=np.asarray(m.faces, dtype=np.int64))
+                            faces=np.asarray(m.faces, dtype=np.int64), T_cam_mesh=seen_at(capture, role),
+                            truth={"T_obj_mesh": np.eye(4)})
         raise KeyError(f"mesh=sim: no object '{name}' in task '{task['name']}' "
                        f"(known: {task['grasp']['name']}, {task['target']['name']})")

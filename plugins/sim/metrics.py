@@ -51,24 +51,46 @@ def mask_quality(masks: Masks, inputs: dict) -> dict:
 
 
 def track_quality(track: PoseTrack, inputs: dict) -> dict:
-    """Mean translation (m) and rotation (deg) error of both objects' tracks."""
+    """Mean translation (m) and rotation (deg) error of both objects' tracks, and their ADD and ADD-S
+    (mean distance of the mesh's points at the tracked pose to the same points, or to the nearest point,
+    at the true pose: ADD-S does not count a symmetric object's indistinguishable turns)."""
     truth = track.truth or {}
     if "poses" not in truth or "T_world_cam" not in truth:
         return {}
     times = np.arange(len(next(iter(track.poses.values())))) / track.fps
     T_cam_world = se3.inv(np.asarray(truth["T_world_cam"]))
+    meshes = inputs.get("mesh") or {}
     names = list(track.poses)
-    errs_t, errs_r = [], []
+    errs = {"track_err_m": [], "track_err_deg": [], "track_add_m": [], "track_adds_m": []}
     for index, role in enumerate(("grasp", "target")):
         if role not in truth["poses"] or index >= len(names):
             continue
         gt = T_cam_world[None] @ se3.resample(np.asarray(truth["poses"][role]), np.asarray(truth["times"]), times)
+        mesh = meshes.get(names[index])
+        if mesh is not None:  # the track is of the mesh's frame: compare with the true pose of that frame
+            gt = gt @ np.asarray((mesh.truth or {}).get("T_obj_mesh", np.eye(4)))
         est = track.poses[names[index]]
-        errs_t.append(np.linalg.norm(est[:, :3, 3] - gt[:, :3, 3], axis=1).mean())
-        errs_r.append(np.mean([np.degrees(se3.distance(a, b)[1]) for a, b in zip(est[::8], gt[::8])]))
-    if not errs_t:
-        return {}
-    return {"track_err_m": float(np.mean(errs_t)), "track_err_deg": float(np.mean(errs_r))}
+        errs["track_err_m"].append(np.linalg.norm(est[:, :3, 3] - gt[:, :3, 3], axis=1).mean())
+        errs["track_err_deg"].append(np.mean([np.degrees(se3.distance(a, b)[1]) for a, b in zip(est[::8], gt[::8])]))
+        if mesh is not None:
+            add, adds = add_adds(mesh.vertices, est[::4], gt[::4])
+            errs["track_add_m"].append(add)
+            errs["track_adds_m"].append(adds)
+    return {k: float(np.mean(v)) for k, v in errs.items() if v}
+
+
+def add_adds(points: np.ndarray, est: np.ndarray, gt: np.ndarray, n: int = 500) -> tuple[float, float]:
+    """Mean ADD and ADD-S over poses, on up to ``n`` of the mesh's vertices."""
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, dtype=float)
+    pts = pts[np.random.default_rng(0).choice(len(pts), size=min(n, len(pts)), replace=False)]
+    add, adds = [], []
+    for a, b in zip(est, gt):
+        pa, pb = se3.apply(a, pts), se3.apply(b, pts)
+        add.append(np.linalg.norm(pa - pb, axis=1).mean())
+        adds.append(cKDTree(pb).query(pa)[0].mean())
+    return float(np.mean(add)), float(np.mean(adds))
 
 
 def filter_quality(verdict: FilterVerdict, inputs: dict) -> dict:
@@ -85,3 +107,36 @@ def filter_quality(verdict: FilterVerdict, inputs: dict) -> dict:
     if any(failed):
         out["filter_recall"] = tp / sum(failed)
     return out
+
+
+def interpolation_quality(video: Video, inputs: dict) -> dict:
+    """PSNR (dB) of the in-between frames against the sim's own render at those times (every 4th): over
+    the whole frame, and over the pixels that change between the two neighbours (where a cross-fade shows
+    the moving object twice and a warp must put it once, in the right place)."""
+    from plugins.sim.replay import frame_states, replay_world
+
+    factor = int(inputs.get("factor") or 1)
+    if factor < 2 or not video.truth or "poses" not in video.truth:
+        return {}
+    world = replay_world(video)
+    _, g, tg, effects = frame_states(video)
+    between = [i for i in range(len(video.frames)) if i % factor][::4]
+    whole, moving = [], []
+    for i in between:
+        world.set_pose("target", tg[i])
+        world.set_pose("grasp", g[i])
+        ref = world.render_rgb(effects=effects[i]).astype(np.float64)
+        err = (video.frames[i].astype(np.float64) - ref) ** 2
+        whole.append(_psnr(err.mean()))
+        a, b = video.frames[i - i % factor], video.frames[min(i - i % factor + factor, len(video.frames) - 1)]
+        changed = (np.abs(a.astype(int) - b.astype(int)).max(-1) > 12)
+        if changed.sum() > 50:
+            moving.append(_psnr(err[changed].mean()))
+    out = {"interp_psnr_db": float(np.mean(whole))} if whole else {}
+    if moving:
+        out["interp_psnr_moving_db"] = float(np.mean(moving))
+    return out
+
+
+def _psnr(mse: float) -> float:
+    return float(10 * np.log10(255.0 ** 2 / max(mse, 1e-6)))

@@ -1,5 +1,6 @@
 """tracker=sim: both objects' poses in the camera frame read from a sim video's hidden truth, resampled
-at the video's own frame times, with small noise."""
+at the video's own frame times, with small noise; of each mesh's own frame, where the mesh's truth says
+where that frame sits on the object (a reconstructed mesh)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,7 +16,7 @@ from registry.options import check
 
 
 class SimTracker(TrackerPlugin):
-    version = "1"
+    version = "2"
 
     @dataclass(frozen=True)
     class Options:
@@ -47,6 +48,9 @@ class SimTracker(TrackerPlugin):
             P[:, :3, :3] = Rn @ P[:, :3, :3]
             P[:, :3, 3] += rng.normal(scale=o.noise_t / np.sqrt(3), size=(n, 3))
             name = task[role]["name"]
+            mesh = (meshes or {}).get(name)
+            if mesh is not None and mesh.truth and "T_obj_mesh" in mesh.truth:  # poses of the mesh's frame
+                P = P @ np.asarray(mesh.truth["T_obj_mesh"])
             poses[name] = P
             valid[name] = np.ones(n, dtype=bool)
         return PoseTrack(fps=float(video.fps), poses=poses, valid=valid, truth=video.truth)

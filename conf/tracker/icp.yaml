@@ -1,0 +1,16 @@
+# tracker=icp: model-based 6D tracking on RGB-D (open3d point-to-plane ICP): a global search over
+# orientations on frame 0, then frame to frame; per-frame confidence; re-registration when lost
+name: icp
+model_points: 4000    # points sampled on each mesh
+voxel: 0.004          # metres: the observed cloud's voxel size
+max_points: 600       # observed points kept per frame
+inlier: 0.004         # metres: an observed point this near the model agrees with it
+track_dist: 0.06      # metres: ICP's first correspondence distance from the predicted pose
+iterations: 20        # per ICP stage
+spins: 3              # turns about z per cube rotation at registration (24 x spins hypotheses)
+polish_top: 4         # best fits refined again from small turns about them ...
+polish_deg: 15.0      # ... of this many degrees about each axis
+tie: 0.05             # fits this close to the best score may be its symmetric twins
+min_confidence: 0.6   # below: the track is lost on that frame (re-registration is tried)
+min_pixels: 30        # fewer masked depth pixels: nothing to track
+erode_px: 2           # the mask's edge pixels (mixed depth) are dropped

@@ -1,0 +1,352 @@
+"""tracker=icp: model-based 6D tracking on RGB-D with open3d's point-to-plane ICP.
+
+Per object: the masked depth pixels, back-projected into the camera frame, are registered to points
+sampled on the object's mesh (the model, in its own frame).
+
+* registration (frame 0, and again after a loss): ICP from many orientation hypotheses (the 24 rotations
+  of the cube, each turned about its vertical in three steps), each started with the model's centre
+  behind the observed surface; every result is scored by its agreement with the depth (the share of
+  observed points on the model, and model points in front of the observed surface) and with the mask
+  (IoU of the projected model silhouette); ties go to the orientation nearest the mesh's own reference
+  pose (where the stereo capture saw it, when the mesh says), so that a symmetric object is registered
+  the same way in every video;
+* tracking: ICP from the previous frame's pose, coarse then fine;
+* confidence per frame: the share of observed points within ``inlier`` of the model, times the share
+  of mask pixels the model's silhouette covers (both robust to occlusion: a gripper hides part of the
+  object, it does not move the rest). Below ``min_confidence`` the track is lost: re-registration is tried
+  at once, and the frame is marked invalid if that fails too.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from registry import se3
+from registry.artifacts import Camera, DepthVideo, Masks, Mesh, PoseTrack, Video
+from registry.contracts import TrackerPlugin
+from registry.options import check
+
+
+def backproject(depth: np.ndarray, mask: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """N x 3 camera-frame points of the pixels in ``mask`` with valid depth."""
+    v, u = np.nonzero(mask & (depth > 0))
+    z = depth[v, u].astype(np.float64)
+    return np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+
+
+def orientation_hypotheses(spins: int = 3) -> np.ndarray:
+    """Rotations covering SO(3) coarsely: the cube's 24, each turned about its own z in ``spins`` steps."""
+    cube = Rotation.create_group("O").as_matrix()
+    turns = Rotation.from_euler("z", (np.arange(spins) * (90.0 / spins))[:, None], degrees=True).as_matrix()
+    return np.einsum("aij,bjk->abik", cube, turns).reshape(-1, 3, 3)
+
+
+@dataclass
+class Fit:
+    T_cam_obj: np.ndarray
+    fitness: float  # share of observed points within ``inlier`` of the model
+    coverage: float  # share of mask pixels inside the model's silhouette
+    iou: float  # silhouette vs mask
+    free_space: float  # share of visible model points in front of the observed surface (a violation)
+
+    @property
+    def confidence(self) -> float:
+        return self.fitness * self.coverage
+
+    @property
+    def score(self) -> float:
+        return self.fitness * self.iou * (1.0 - self.free_space)
+
+
+class Model:
+    """One object's mesh, ready for ICP (points with normals), silhouettes and ADD."""
+
+    def __init__(self, mesh: Mesh, n_points: int, max_faces: int = 600, seed: int = 0):
+        import open3d as o3d
+        import trimesh
+
+        tm = mesh.to_trimesh()
+        pts, faces = trimesh.sample.sample_surface(tm, n_points, seed=seed)
+        self.points = np.asarray(pts, dtype=np.float64)
+        self.normals = np.asarray(tm.face_normals[faces], dtype=np.float64)
+        self.cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points))
+        self.cloud.normals = o3d.utility.Vector3dVector(self.normals)
+        self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        self.outline = coarse(tm, max_faces)  # (vertices, faces) for silhouettes
+        self.centre = 0.5 * (self.vertices.min(0) + self.vertices.max(0))
+        self.radius = float(np.linalg.norm(self.vertices - self.centre, axis=1).max())
+        self.reference = mesh.T_cam_mesh  # where the capture saw it (None: unknown)
+
+    def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """The mesh's projected silhouette (H x W bool) at a pose."""
+        verts, faces = self.outline
+        v = se3.apply(T_cam_obj, verts)
+        img = np.zeros(shape, dtype=np.uint8)
+        z = v[:, 2]
+        if (z <= 1e-3).any():
+            return img.astype(bool)
+        uv = np.column_stack([K[0, 0] * v[:, 0] / z + K[0, 2], K[1, 1] * v[:, 1] / z + K[1, 2]])
+        tri = uv[faces]
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        front = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 0  # a closed mesh's front faces cover it
+        # one triangle at a time: fillPoly over many would cancel where they overlap (even-odd rule)
+        for t in np.round(tri[front] * 4).astype(np.int32):  # 2 bits of sub-pixel precision
+            cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=2)
+        return img.astype(bool)
+
+
+def coarse(tm, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh with at most ``max_faces`` faces (quadric decimation), for silhouettes."""
+    if len(tm.faces) <= max_faces:
+        return np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces, dtype=np.int64)
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(tm.vertices), o3d.utility.Vector3iVector(tm.faces))
+    m = m.simplify_quadric_decimation(max_faces)
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
+
+
+class ObjectTracker:
+    """Tracks one object through RGB-D frames, one ``update`` per frame (the rollout's online use)."""
+
+    def __init__(self, model: Model, camera: Camera, opts: "IcpTracker.Options"):
+        self.model, self.K, self.o = model, np.asarray(camera.K, dtype=np.float64), opts
+        self.shape = (camera.height, camera.width)
+        self.T: np.ndarray | None = None  # the last good pose (T_cam_obj)
+        self.T_before: np.ndarray | None = None  # the good pose before it (a constant-velocity guess)
+        self.lost_frames = 0
+
+    # -- one frame -----------------------------------------------------------------------------------
+    def update(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray | None, float, bool]:
+        """(T_cam_obj, confidence, valid) on this frame. An invalid frame returns the last good pose."""
+        obs = self.observe(depth, mask)
+        if obs is None:
+            self.lost_frames += 1
+            return self.T, 0.0, False
+        fit = self.follow(obs, mask) if self.T is not None else None
+        if fit is None or fit.confidence < self.o.min_confidence:
+            again = self.register(obs, mask, extra=None if self.T is None else [self.T])
+            if again is not None and (fit is None or again.confidence > fit.confidence):
+                fit = again
+        if fit is None or fit.confidence < self.o.min_confidence:
+            self.lost_frames += 1
+            self.T_before = None
+            return self.T, 0.0 if fit is None else fit.confidence, False
+        self.T_before, self.T, self.lost_frames = self.T, fit.T_cam_obj, 0
+        return self.T, fit.confidence, True
+
+    def observe(self, depth: np.ndarray, mask: np.ndarray):
+        """The mask's depth points (eroded: edge pixels mix object and background), downsampled."""
+        import open3d as o3d
+
+        if self.o.erode_px > 0:
+            core = cv2.erode(mask.astype(np.uint8), np.ones((2 * self.o.erode_px + 1,) * 2, np.uint8)) > 0
+            if core.sum() >= self.o.min_pixels:
+                mask = core
+        pts = backproject(depth, mask, self.K)
+        if len(pts) < self.o.min_pixels:
+            return None
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(self.o.voxel)
+        if len(cloud.points) > self.o.max_points:
+            step = int(np.ceil(len(cloud.points) / self.o.max_points))
+            cloud = cloud.uniform_down_sample(step)
+        return cloud
+
+    # -- ICP and its score ---------------------------------------------------------------------------
+    def icp(self, obs, T_cam_obj: np.ndarray, max_dist: float, iterations: int) -> np.ndarray:
+        """Refined T_cam_obj: point-to-plane ICP of the observed points onto the model."""
+        import open3d as o3d
+
+        reg = o3d.pipelines.registration
+        result = reg.registration_icp(
+            obs, self.model.cloud, max_dist, se3.inv(T_cam_obj),
+            reg.TransformationEstimationPointToPlane(),
+            reg.ICPConvergenceCriteria(max_iteration=iterations, relative_fitness=1e-5, relative_rmse=1e-5))
+        return se3.inv(np.asarray(result.transformation))
+
+    def assess(self, obs, T_cam_obj: np.ndarray, mask: np.ndarray, depth: np.ndarray | None = None) -> Fit:
+        pts = np.asarray(obs.points)
+        in_obj = se3.apply(se3.inv(T_cam_obj), pts)
+        d, j = self.tree.query(in_obj, distance_upper_bound=4 * self.o.inlier)
+        near = np.isfinite(d)
+        plane = np.full(len(d), np.inf)  # the residual ICP minimises: distance to the tangent plane
+        plane[near] = np.abs(np.einsum("ij,ij->i", in_obj[near] - self.model.points[j[near]],
+                                       self.model.normals[j[near]]))
+        fitness = float((plane < self.o.inlier).mean())
+        sil = self.model.silhouette(T_cam_obj, self.K, self.shape)
+        m = mask.astype(bool)
+        inter = float((sil & m).sum())
+        coverage = inter / max(float(m.sum()), 1.0)
+        iou = inter / max(float((sil | m).sum()), 1.0)
+        free = 0.0
+        if depth is not None:  # model points seen in front of the observed surface cannot be there
+            P = se3.apply(T_cam_obj, self.model.points)
+            n_cam = self.model.normals @ T_cam_obj[:3, :3].T
+            front = (np.einsum("ij,ij->i", n_cam, P) < 0) & (P[:, 2] > 1e-3)
+            P = P[front]
+            u = np.round(self.K[0, 0] * P[:, 0] / P[:, 2] + self.K[0, 2]).astype(int)
+            v = np.round(self.K[1, 1] * P[:, 1] / P[:, 2] + self.K[1, 2]).astype(int)
+            inside = (u >= 0) & (u < self.shape[1]) & (v >= 0) & (v < self.shape[0])
+            if inside.any():
+                seen = depth[v[inside], u[inside]]
+                ok = seen > 0
+                free = float((seen[ok] > P[inside, 2][ok] + 3 * self.o.inlier).mean()) if ok.any() else 0.0
+        return Fit(T_cam_obj, fitness, coverage, iou, free)
+
+    @property
+    def tree(self):
+        if not hasattr(self, "_tree"):
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.model.points)
+        return self._tree
+
+    def follow(self, obs, mask: np.ndarray) -> Fit:
+        """ICP from the pose a constant velocity predicts, and from the last pose; the better fit."""
+        starts = [self.T] if self.T_before is None else [self.T @ se3.inv(self.T_before) @ self.T, self.T]
+        fits = []
+        for T in starts:
+            for dist in (self.o.track_dist, self.o.track_dist / 3, self.o.inlier * 2):
+                T = self.icp(obs, T, dist, self.o.iterations)
+            fits.append(self.assess(obs, T, mask))
+        return max(fits, key=lambda f: f.confidence)
+
+    def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
+                 depth: np.ndarray | None = None) -> Fit | None:
+        """Global search over orientations; the best-scoring fit (ties to the reference orientation)."""
+        pts = np.asarray(obs.points)
+        c = pts.mean(0)
+        c = c + self.model.radius * 0.5 * c / np.linalg.norm(c)  # the centre lies behind the surface seen
+        grid = [se3.make(R, c - R @ self.model.centre) for R in self.hypotheses()]
+        near = list(extra or []) + ([] if self.model.reference is None else [np.asarray(self.model.reference)])
+        coarse = obs.voxel_down_sample(2 * self.o.voxel)
+        fits = []
+        for T0, far in [(T, False) for T in near] + [(T, True) for T in grid]:
+            T = T0
+            if far:  # a grid start may be far off: a wide first pass on a sparser cloud
+                T = self.icp(coarse, T, max(0.5 * self.model.radius, 4 * self.o.inlier), self.o.iterations)
+            T = self.icp(obs, T, self.o.track_dist / 3 if not far else self.o.inlier * 2, self.o.iterations)
+            if not far:
+                T = self.icp(obs, T, self.o.inlier * 2, self.o.iterations)
+            fits.append(self.assess(obs, T, mask, depth))
+        fits = self.polish(obs, mask, depth, fits)
+        best = max(f.score for f in fits)
+        if best <= 0:
+            return None
+        top = max(fits, key=lambda f: f.score)
+        ref = self.reference_rotation()
+        if ref is None:
+            return top
+        # a symmetric object fits as well turned onto itself: of the poses that put the surface where the
+        # best one does (ADD-S), take the one nearest the reference orientation, the same in every video
+        same = [f for f in fits if f.score >= best - self.o.tie and self.adds(f.T_cam_obj, top.T_cam_obj) < 2 * self.o.inlier]
+        return min(same, key=lambda f: Rotation.from_matrix(ref.T @ f.T_cam_obj[:3, :3]).magnitude())
+
+    def adds(self, Ta: np.ndarray, Tb: np.ndarray) -> float:
+        """Mean distance from each model point at pose a to the nearest model point at pose b."""
+        from scipy.spatial import cKDTree
+
+        query = self.model.points[:: max(1, len(self.model.points) // 300)]
+        return float(cKDTree(se3.apply(Tb, self.model.points)).query(se3.apply(Ta, query))[0].mean())
+
+    def polish(self, obs, mask, depth, fits: list[Fit]) -> list[Fit]:
+        """The best few fits again from small turns about them (ICP's basin is narrower than the grid)."""
+        top = sorted(fits, key=lambda f: -f.score)[: self.o.polish_top]
+        axes = np.vstack([np.eye(3), -np.eye(3)])
+        out = list(fits)
+        for f in top:
+            c = f.T_cam_obj[:3, :3] @ self.model.centre + f.T_cam_obj[:3, 3]
+            for deg, refine in ((self.o.polish_deg, True), (self.o.polish_deg / 3, False)):
+                # turned about the object's centre; the small turns are scored as they are (ICP's
+                # point-to-plane optimum can sit beside the pose that explains the silhouette best)
+                for R in Rotation.from_rotvec(np.deg2rad(deg) * axes).as_matrix():
+                    T = se3.make(R @ f.T_cam_obj[:3, :3], R @ (f.T_cam_obj[:3, 3] - c) + c)
+                    if refine:
+                        T = self.icp(obs, T, self.o.inlier * 3, self.o.iterations)
+                    out.append(self.assess(obs, T, mask, depth))
+        return out
+
+    def hypotheses(self) -> np.ndarray:
+        if not hasattr(self, "_hyp"):
+            self._hyp = orientation_hypotheses(self.o.spins)
+        return self._hyp
+
+    def reference_rotation(self) -> np.ndarray | None:
+        return None if self.model.reference is None else np.asarray(self.model.reference)[:3, :3]
+
+    def first(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray | None, float, bool]:
+        """Register from scratch on this frame (the start of a video or of an episode)."""
+        obs = self.observe(depth, mask)
+        fit = None if obs is None else self.register(obs, mask, depth=depth)
+        if fit is None or fit.confidence < self.o.min_confidence:
+            return None, 0.0 if fit is None else fit.confidence, False
+        self.T = fit.T_cam_obj
+        return self.T, fit.confidence, True
+
+
+class IcpTracker(TrackerPlugin):
+    version = "1"
+
+    @dataclass(frozen=True)
+    class Options:
+        model_points: int = 4000  # points sampled on each mesh
+        voxel: float = 0.004  # metres: the observed cloud's voxel size
+        max_points: int = 600  # observed points kept per frame (after the voxel grid)
+        inlier: float = 0.004  # metres: an observed point this near the model agrees with it
+        track_dist: float = 0.06  # metres: ICP's correspondence distance from the previous pose
+        iterations: int = 20  # per ICP stage
+        spins: int = 3  # turns about z per cube rotation at registration (24 x spins hypotheses)
+        polish_top: int = 4  # best fits refined again from small turns about them ...
+        polish_deg: float = 15.0  # ... of this many degrees about each axis
+        tie: float = 0.05  # fits this close to the best score may be its symmetric twins
+        min_confidence: float = 0.6  # below: the track is lost on that frame
+        min_pixels: int = 30  # fewer masked depth pixels: nothing to track
+        erode_px: int = 2  # the mask's edge pixels (mixed depth) are dropped
+
+        def __post_init__(self):
+            for k in ("model_points", "max_points", "iterations", "spins", "min_pixels"):
+                check(getattr(self, k) >= 1, k, f"must be >= 1, got {getattr(self, k)}")
+            for k in ("voxel", "inlier", "track_dist"):
+                check(getattr(self, k) > 0, k, f"must be > 0 (metres), got {getattr(self, k)}")
+            check(0.0 <= self.min_confidence < 1.0, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
+            check(self.tie >= 0, "tie", f"must be >= 0, got {self.tie}")
+            check(self.erode_px >= 0, "erode_px", f"must be >= 0, got {self.erode_px}")
+
+    def follow(self, mesh: Mesh, camera: Camera) -> ObjectTracker:
+        """An online tracker of one object: ``first(depth, mask)``, then ``update(depth, mask)`` per frame."""
+        return ObjectTracker(Model(mesh, self.opts.model_points), camera, self.opts)
+
+    def track(self, video: Video, depth: DepthVideo, masks: Masks, meshes: dict[str, Mesh],
+              camera: Camera) -> PoseTrack:
+        if depth is None or depth.kind != "metric":
+            raise ValueError("tracker=icp needs metric depth (the calibrated depth of the video)")
+        if masks is None or meshes is None:
+            raise ValueError("tracker=icp needs the video's masks and the objects' meshes")
+        n = len(depth.depth)
+        poses, valid, conf = {}, {}, {}
+        for name in masks.labels:
+            if name not in meshes:
+                raise ValueError(f"tracker=icp: no mesh for '{name}' (meshes: {', '.join(meshes)})")
+            tracker = self.follow(meshes[name], camera)
+            P = np.tile(np.eye(4), (n, 1, 1))
+            ok = np.zeros(n, dtype=bool)
+            c = np.zeros(n)
+            for t in range(n):
+                mask = masks.of(name)[t]
+                T, c[t], ok[t] = (tracker.first(depth.depth[t], mask) if tracker.T is None
+                                  else tracker.update(depth.depth[t], mask))
+                if T is not None:
+                    P[t] = T
+            _fill_before_first(P, ok)
+            poses[name], valid[name], conf[name] = P, ok, c
+        return PoseTrack(fps=float(video.fps), poses=poses, valid=valid, confidence=conf)
+
+
+def _fill_before_first(P: np.ndarray, ok: np.ndarray) -> None:
+    """Frames before the first registration take its pose (they are marked invalid)."""
+    if ok.any() and not ok[0]:
+        first = int(np.argmax(ok))
+        P[:first] = P[first]
