@@ -25,7 +25,8 @@ calibrate:
 keyframes:                     # SPOT's: a new keyframe when the object moved or turned this much
   trans: 0.05
   rot_deg: 20.0
-  still: 0.001                 # metres per frame below which the object counts as stopped
+  still: 0.001                 # metres per frame (smoothed track) below which the object counts as stopped
+  smooth: 9                    # frames the speed is averaged over (tracking jitter is not motion)
 eval:                          # what any evaluator runs (the evaluator's own options: conf/evaluator)
   episodes: 20                 # held-out initial scenes, never among the demo scenes
   seed: 0                      # another seed draws another set of held-out scenes

@@ -31,11 +31,13 @@ class CalibrateConfig:
 class KeyframeConfig:
     trans: float = 0.05  # a new keyframe when the object moved this far (m) ...
     rot_deg: float = 20.0  # ... or turned this much
-    still: float = 1e-3  # metres per frame below which the object counts as stopped
+    still: float = 1e-3  # metres per frame (of the smoothed track) below which the object counts as stopped
+    smooth: int = 9  # frames the track's speed is averaged over (tracking jitter is not motion)
 
     def __post_init__(self):
         for k in ("trans", "rot_deg", "still"):
             check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
+        check(self.smooth >= 1, "smooth", f"must be >= 1, got {self.smooth}")
 
 
 @dataclass(frozen=True)
@@ -98,15 +100,22 @@ def relative_trajectory(track: PoseTrack, grasp: str, target: str) -> np.ndarray
     return se3.inv(T_cam_target0)[None] @ track.poses[grasp]
 
 
-def keyframes(T: np.ndarray, trans: float = 0.05, rot_deg: float = 20.0, still: float = 1e-3) -> np.ndarray:
+def keyframes(T: np.ndarray, trans: float = 0.05, rot_deg: float = 20.0, still: float = 1e-3,
+              smooth: int = 9) -> np.ndarray:
     """PerAct/SPOT keyframes: the first frame; a frame whose displacement from the last kept one exceeds
-    ``trans`` metres or ``rot_deg`` degrees; a frame where the motion stops (speed drops below ``still``
-    metres per frame after moving); and the final frame."""
-    speed = np.r_[0.0, np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)]
-    keep = [0]
+    ``trans`` metres or ``rot_deg`` degrees; a frame where the motion stops; and the final frame.
+
+    "Stops" is judged on the speed of the track smoothed over ``smooth`` frames: the smoothed speed falls
+    below ``still`` metres per frame after having been above twice that, so a tracker's millimetre jitter
+    on a still object neither starts nor stops a motion."""
+    speed = smoothed_speed(T[:, :3, 3], smooth)
+    keep, moving = [0], False
     for i in range(1, len(T)):
         dt, dr = se3.distance(T[keep[-1]], T[i])
-        stopped = speed[i] < still <= speed[i - 1]
+        moving = moving or speed[i] > 2 * still
+        stopped = moving and speed[i] < still
+        if stopped:
+            moving = False
         if dt >= trans or np.degrees(dr) >= rot_deg or (stopped and dt > 0.25 * trans):
             keep.append(i)
     if keep[-1] != len(T) - 1:
@@ -116,6 +125,15 @@ def keyframes(T: np.ndarray, trans: float = 0.05, rot_deg: float = 20.0, still: 
         else:
             keep.append(len(T) - 1)
     return np.asarray(keep, dtype=np.int64)
+
+
+def smoothed_speed(p: np.ndarray, window: int) -> np.ndarray:
+    """Metres per frame of positions ``p`` (T x 3) after a centred moving average over ``window`` frames."""
+    if window > 1 and len(p) > window:
+        kernel = np.ones(window) / window
+        pad = np.pad(p, ((window // 2, window - 1 - window // 2), (0, 0)), mode="edge")
+        p = np.stack([np.convolve(pad[:, k], kernel, mode="valid") for k in range(3)], axis=1)
+    return np.r_[0.0, np.linalg.norm(np.diff(p, axis=0), axis=1)]
 
 
 def progress_labels(n_keyframes: int) -> np.ndarray:

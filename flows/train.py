@@ -45,7 +45,10 @@ def segment_stereo(segmenter, capture: Capture, prompter: Prompts):
 
 
 def reconstruct_meshes(mesh, capture: Capture, stereo_masks, prompter: Prompts) -> dict[str, Mesh]:
-    return {name: mesh.reconstruct(capture, stereo_masks, name) for name in prompter.objects}
+    meshes = {name: mesh.reconstruct(capture, stereo_masks, name) for name in prompter.objects}
+    for m in meshes.values():  # the hidden record passed along, for the sim tracker and the metrics
+        m.truth = None if capture.truth is None else {**capture.truth, "stereo_scene": capture.stereo_scene}
+    return meshes
 
 
 def generate_video(video, capture: Capture, prompter: Prompts, task, scene: int) -> Video:
@@ -79,8 +82,8 @@ def make_demos(config, tracker: list[PoseTrack], prompter: Prompts) -> list[Demo
             for i, t in enumerate(tracker)]
 
 
-def judge_demos(filter, demos: list[Demo], tracker: list[PoseTrack], task) -> FilterVerdict:
-    return filter.judge(demos, tracker, task)
+def judge_demos(filter, demos: list[Demo], tracker: list[PoseTrack], prompter: Prompts, task) -> FilterVerdict:
+    return filter.judge(demos, tracker, prompter, task)
 
 
 def train_policy(policy, demos: list[Demo], filter: FilterVerdict, out_path: str) -> dict:
@@ -108,7 +111,7 @@ DAG = [
     Node("tracker", track_objects, kind="tracker",
          inputs=("interpolator", "calibrate", "segmenter", "mesh", "capture"), per_scene=True),
     Node("demos", make_demos, config="keyframes", inputs=("tracker", "prompter")),
-    Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "task")),
+    Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "prompter", "task")),
     Node("trained", train_policy, kind="policy", inputs=("demos", "filter"), side_file=".pt"),
     Node("evaluate", evaluate_policy, kind="evaluator", uses=("robot", "grasp", "policy"),
          inputs=("trained", "mesh", "prompter", "eval_task", "eval")),

@@ -120,7 +120,7 @@ class FilterPlugin(Plugin):
     kind = "filter"
 
     @abstractmethod
-    def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict) -> FilterVerdict:
         """Which demonstrations to keep (the seed rejects by hand; these plugins do it automatically)."""
 
 

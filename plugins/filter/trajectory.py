@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from registry import se3
-from registry.artifacts import Demo, FilterVerdict, PoseTrack
+from registry.artifacts import Demo, FilterVerdict, PoseTrack, Prompts
 from registry.contracts import FilterPlugin
 from registry.options import check
 
@@ -48,7 +48,7 @@ def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float
 
 
 class TrajectoryFilter(FilterPlugin):
-    version = "1"
+    version = "2"
 
     @dataclass(frozen=True)
     class Options:
@@ -64,17 +64,17 @@ class TrajectoryFilter(FilterPlugin):
                 check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
             check(0.0 <= self.min_valid <= 1.0, "min_valid", f"must be in [0, 1], got {self.min_valid}")
 
-    def judge(self, demos: list[Demo], tracks: list[PoseTrack], task: dict) -> FilterVerdict:
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict) -> FilterVerdict:
         reasons = []
         for demo, track in zip(demos, tracks):
-            reasons.append(self._single(demo, track))
+            reasons.append(self._single(demo, track, prompts.target))
         finals = np.stack([d.T_target_grasp[-1] for d in demos])
         for i, r in enumerate(final_pose_outliers(finals, self.opts.final_tol_m, self.opts.final_tol_deg)):
             if not reasons[i] and r:
                 reasons[i] = r
         return FilterVerdict(keep=[not r for r in reasons], reasons=reasons)
 
-    def _single(self, demo: Demo, track: PoseTrack) -> str:
+    def _single(self, demo: Demo, track: PoseTrack, target_name: str) -> str:
         names = list(track.poses)
         valid = np.mean([track.valid[n].mean() for n in names])
         if valid < self.opts.min_valid:
@@ -84,7 +84,10 @@ class TrajectoryFilter(FilterPlugin):
             return f"object jumps {dt.max() * 100:.1f} cm in one frame"
         if dr.max() > self.opts.max_step_deg:
             return f"object turns {dr.max():.0f} deg in one frame"
-        target = track.poses[names[1]]
+        if target_name not in track.poses:
+            raise ValueError(f"filter=trajectory: the track has no target '{target_name}' "
+                             f"(it has {', '.join(names)})")
+        target = track.poses[target_name][track.valid[target_name]]
         drift = np.linalg.norm(target[:, :3, 3] - target[0, :3, 3], axis=1).max()
         if drift > self.opts.target_still_m:
             return f"target moves {drift * 100:.1f} cm"

@@ -31,7 +31,6 @@ class SimMesh(MeshPlugin):
             if name in (role, obj["name"]):
                 m = objects.mesh(obj)
                 return Mesh(name=obj["name"], vertices=np.asarray(m.vertices, dtype=np.float64),
-                            faces=np.asarray(m.faces, dtype=np.int64), T_cam_mesh=seen_at(capture, role),
-                            truth={"T_obj_mesh": np.eye(4)})
+                            faces=np.asarray(m.faces, dtype=np.int64), T_cam_mesh=seen_at(capture, role))
         raise KeyError(f"mesh=sim: no object '{name}' in task '{task['name']}' "
                        f"(known: {task['grasp']['name']}, {task['target']['name']})")

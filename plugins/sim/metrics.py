@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from plugins.sim.replay import mesh_offset
 from registry import se3
 from registry.artifacts import DepthVideo, FilterVerdict, Masks, PoseTrack, Video
 
@@ -67,8 +68,9 @@ def track_quality(track: PoseTrack, inputs: dict) -> dict:
             continue
         gt = T_cam_world[None] @ se3.resample(np.asarray(truth["poses"][role]), np.asarray(truth["times"]), times)
         mesh = meshes.get(names[index])
-        if mesh is not None:  # the track is of the mesh's frame: compare with the true pose of that frame
-            gt = gt @ np.asarray((mesh.truth or {}).get("T_obj_mesh", np.eye(4)))
+        offset = mesh_offset(mesh) if mesh is not None else None
+        if offset is not None:  # the track is of the mesh's frame: compare with the true pose of that frame
+            gt = gt @ offset
         est = track.poses[names[index]]
         errs["track_err_m"].append(np.linalg.norm(est[:, :3, 3] - gt[:, :3, 3], axis=1).mean())
         errs["track_err_deg"].append(np.mean([np.degrees(se3.distance(a, b)[1]) for a, b in zip(est[::8], gt[::8])]))
@@ -140,3 +142,33 @@ def interpolation_quality(video: Video, inputs: dict) -> dict:
 
 def _psnr(mse: float) -> float:
     return float(10 * np.log10(255.0 ** 2 / max(mse, 1e-6)))
+
+
+def mesh_quality(meshes: dict, inputs: dict) -> dict:
+    """Per object, against the library mesh in the true object frame: the symmetric Chamfer distance (m,
+    mean of both directions, 3000 surface samples each), the relative volume error and the mean relative
+    error of the three extents; the mean over the objects, and whether every mesh is watertight."""
+    from scipy.spatial import cKDTree
+
+    from plugins.sim import objects
+    from plugins.sim.task import load_task
+
+    rows = []
+    for mesh in meshes.values():
+        offset = mesh_offset(mesh)
+        if offset is None:
+            continue
+        task = load_task(mesh.truth["task"], require_success=False)
+        role = "grasp" if task["grasp"]["name"] == mesh.name else "target"
+        true = objects.mesh(task[role])
+        est = mesh.to_trimesh()
+        est.apply_transform(offset)
+        a, b = est.sample(3000, seed=0), true.sample(3000, seed=0)
+        chamfer = 0.5 * (cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+        rows.append((chamfer, abs(abs(est.volume) - true.volume) / true.volume,
+                     float(np.mean(np.abs(est.extents - true.extents) / true.extents)), est.is_watertight))
+    if not rows:
+        return {}
+    r = np.array(rows, dtype=float)
+    return {"mesh_chamfer_m": float(r[:, 0].mean()), "mesh_volume_err": float(r[:, 1].mean()),
+            "mesh_extent_err": float(r[:, 2].mean()), "mesh_watertight": float(r[:, 3].min())}

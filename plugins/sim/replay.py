@@ -72,3 +72,19 @@ def replay_world(video: Video) -> SimWorld:
     tr = require_truth(video, "sim replay")
     H, W = video.frames.shape[1:3]
     return cached_world(tr["task"], H, W)
+
+
+def mesh_offset(mesh) -> np.ndarray | None:
+    """``T_obj_mesh``: where a mesh's own frame sits on the true object, from the capture's truth the
+    pipeline attached to it and the pose ``T_cam_mesh`` at which the stereo scene showed it. None without."""
+    tr = getattr(mesh, "truth", None)
+    if not tr or "task" not in tr or mesh.T_cam_mesh is None:
+        return None
+    task = load_task(tr["task"], require_success=False)
+    role = next((r for r in ("grasp", "target") if task[r]["name"] == mesh.name), None)
+    if role is None:
+        return None
+    scene = int(tr.get("stereo_scene", 0))
+    T_world_obj = np.asarray(tr["T_world_grasp"][scene] if role == "grasp" else tr["T_world_target"], dtype=float)
+    T_cam_obj = se3.inv(np.asarray(tr["T_world_cam"], dtype=float)) @ T_world_obj
+    return se3.inv(T_cam_obj) @ np.asarray(mesh.T_cam_mesh, dtype=float)

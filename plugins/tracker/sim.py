@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from plugins.sim.replay import frame_states, require_truth
+from plugins.sim.replay import frame_states, mesh_offset, require_truth
 from registry import se3
 from registry.artifacts import Camera, DepthVideo, Masks, Mesh, PoseTrack, Video
 from registry.contracts import TrackerPlugin
@@ -48,9 +48,9 @@ class SimTracker(TrackerPlugin):
             P[:, :3, :3] = Rn @ P[:, :3, :3]
             P[:, :3, 3] += rng.normal(scale=o.noise_t / np.sqrt(3), size=(n, 3))
             name = task[role]["name"]
-            mesh = (meshes or {}).get(name)
-            if mesh is not None and mesh.truth and "T_obj_mesh" in mesh.truth:  # poses of the mesh's frame
-                P = P @ np.asarray(mesh.truth["T_obj_mesh"])
+            offset = mesh_offset((meshes or {}).get(name))
+            if offset is not None:  # poses of the mesh's own frame
+                P = P @ offset
             poses[name] = P
             valid[name] = np.ones(n, dtype=bool)
         return PoseTrack(fps=float(video.fps), poses=poses, valid=valid, truth=video.truth)

@@ -5,7 +5,7 @@ import pytest
 import registry
 from plugins.common.palette import PALETTE, name_pixels, split_name
 from plugins.filter.trajectory import TrajectoryFilter
-from registry.artifacts import Demo, PoseTrack, Video
+from registry.artifacts import Demo, PoseTrack, Prompts, Video
 
 COLOURS = {"purple": (120, 40, 170), "blue": (30, 60, 200), "red": (200, 30, 30), "green": (40, 170, 60),
            "yellow": (220, 200, 30), "orange": (230, 120, 20), "white": (235, 235, 235), "black": (5, 5, 5)}
@@ -77,6 +77,15 @@ def _track(n=60, drift=0.0):
 def test_trajectory_filter_rejects_jumps_drift_and_outlying_ends():
     demos = [_demo() for _ in range(5)] + [_demo(jump=True), _demo(final_x=0.1), _demo()]
     tracks = [_track() for _ in range(7)] + [_track(drift=0.05)]
-    v = TrajectoryFilter().judge(demos, tracks, {})
+    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {})
     assert v.keep == [True] * 5 + [False, False, False]
     assert "jumps" in v.reasons[5] and "consensus" in v.reasons[6] and "target moves" in v.reasons[7]
+
+
+def test_trajectory_filter_finds_the_target_by_name_not_by_order():
+    """The moving target is found whichever way round the track lists the objects."""
+    demos = [_demo() for _ in range(4)]
+    tracks = [_track() for _ in range(3)] + [_track(drift=0.05)]
+    tracks[3] = PoseTrack(32, {"t": tracks[3].poses["t"], "g": tracks[3].poses["g"]}, tracks[3].valid)
+    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {})
+    assert v.keep == [True, True, True, False] and "target moves" in v.reasons[3]

@@ -53,3 +53,18 @@ def test_relative_trajectory_is_in_the_targets_first_frame():
     assert np.allclose(steps.relative_trajectory(track, "g", "t"), rel_true)
     with pytest.raises(steps.StepError, match="no object 'x'"):
         steps.relative_trajectory(track, "x", "t")
+
+
+def test_keyframes_ignore_tracking_jitter():
+    """A slow move (1.5 mm per frame) tracked with 2 mm of noise gives the clean track's keyframes, give or
+    take a frame or two (the previous per-frame "stopped" rule added 1 to 3 keyframes mid-move)."""
+    n = 200
+    s = np.r_[np.zeros(20), np.linspace(0, 1, 100), np.ones(80)]
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, 0, 3] = 0.15 * s
+    clean = steps.keyframes(T)
+    for seed in range(3):
+        noisy = T.copy()
+        noisy[:, :3, 3] += np.random.default_rng(seed).normal(scale=0.002 / np.sqrt(3), size=(n, 3))
+        jittered = steps.keyframes(noisy)
+        assert len(clean) == len(jittered) and np.abs(clean - jittered).max() <= 3, (clean, jittered)

@@ -1,0 +1,56 @@
+"""mesh=stereo against the library meshes: Chamfer distance, volume, extents, watertightness."""
+import numpy as np
+import pytest
+
+from plugins.mesh.stereo import MeshError, StereoMesh
+from plugins.segmenter.color import ColorSegmenter
+from plugins.sim.metrics import mesh_quality
+from plugins.sim.replay import mesh_offset
+from plugins.tracker.icp import IcpTracker
+from registry import se3
+from registry.artifacts import Masks
+
+# (task, Chamfer bound in metres): the mug and the coffee machine (mirror-symmetric, seen from the
+# side), the hanger (flat: the mirror is refused and the view's solid is kept) and the rack
+BOUNDS = [("place", 0.016), ("hang", 0.012)]
+
+
+def stereo_meshes(cap, prompts):
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    meshes = {n: StereoMesh().reconstruct(cap, masks, n) for n in prompts.objects}
+    for m in meshes.values():
+        m.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    return meshes, masks
+
+
+@pytest.mark.parametrize("task_name,bound", BOUNDS)
+def test_stereo_meshes_are_metric_and_closed(scene_of, task_name, bound):
+    task, cap, prompts, _ = scene_of(task_name)
+    meshes, _ = stereo_meshes(cap, prompts)
+    q = mesh_quality(meshes, {})
+    assert q["mesh_watertight"] == 1.0
+    assert q["mesh_chamfer_m"] < bound and q["mesh_extent_err"] < 0.35, q
+    for m in meshes.values():  # the mesh frame stands on the table: its z is the world's up
+        up = (cap.camera.T_world_cam @ m.T_cam_mesh)[:3, 2]
+        assert up[2] > 0.995, up
+
+
+def test_the_tracker_finds_a_stereo_mesh_where_the_capture_saw_it(scene_of):
+    """Registered on the RGB-D image of the stereo scene, each reconstructed mesh lands on its reference
+    pose, and the track's truth offset maps it onto the true object."""
+    task, cap, prompts, _ = scene_of("place")
+    meshes, masks = stereo_meshes(cap, prompts)
+    depth = cap.scenes[cap.stereo_scene].depth
+    for name, mesh in meshes.items():
+        T, conf, ok = IcpTracker().follow(mesh, cap.camera).first(depth, masks.of(name)[0])
+        assert ok and conf > 0.55, (name, conf)
+        dt, dr = se3.distance(T, mesh.T_cam_mesh)
+        assert dt < 0.01 and np.degrees(dr) < 5.0, (name, dt, np.degrees(dr))
+        assert mesh_offset(mesh) is not None
+
+
+def test_a_hidden_object_is_a_clear_error(scene_of):
+    task, cap, prompts, _ = scene_of("place")
+    empty = Masks(labels=prompts.objects, index=np.zeros((1,) + cap.stereo.left.shape[:2], np.uint8))
+    with pytest.raises(MeshError, match="purple mug"):
+        StereoMesh().reconstruct(cap, empty, prompts.grasp)
