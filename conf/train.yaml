@@ -6,11 +6,11 @@ defaults:
   - capture: sim
   - prompter: template
   - video: sim
-  - interpolator: linear
+  - interpolator: flow
   - depth: sim
   - segmenter: color
-  - mesh: sim
-  - tracker: sim
+  - mesh: stereo
+  - tracker: icp
   - filter: trajectory
   - policy: spot
   - grasp: antipodal
@@ -22,6 +22,8 @@ workers: 2                     # nodes run at once (threads of Prefect's task ru
 interpolation_factor: 2        # 16 -> 32 fps
 calibrate:
   max_depth: 5.0               # metres; farther calibrated depth is treated as invalid
+  grid: 6                      # control points per side of the smooth scale map (0: the seed's one scale)
+  trim: 0.3                    # share of worst-fitting pixels dropped (edges, what moved); 0: plain fit
 keyframes:                     # SPOT's: a new keyframe when the object moved or turned this much
   trans: 0.05
   rot_deg: 20.0

@@ -22,9 +22,13 @@ class StepError(InputError):
 @dataclass(frozen=True)
 class CalibrateConfig:
     max_depth: float = 5.0  # metres; farther calibrated depth is treated as invalid
+    grid: int = 6  # control points per side of the smooth scale map (0: the seed's single scale)
+    trim: float = 0.3  # share of the worst-fitting pixels dropped (edges, what moved); 0: plain least squares
 
     def __post_init__(self):
         check(self.max_depth > 0, "max_depth", f"must be > 0, got {self.max_depth}")
+        check(self.grid == 0 or self.grid >= 2, "grid", f"must be 0 or >= 2, got {self.grid}")
+        check(0.0 <= self.trim < 0.9, "trim", f"must be in [0, 0.9), got {self.trim}")
 
 
 @dataclass(frozen=True)
@@ -60,34 +64,98 @@ def kept(demos: list[Demo], verdict: FilterVerdict) -> list[Demo]:
     return out
 
 
-def fit_disparity(relative: np.ndarray, metric: np.ndarray) -> tuple[float, float, int]:
-    """Least squares for ``1 / d_metric = b + s * d_relative`` over pixels where both are valid.
+def fit_disparity(relative: np.ndarray, metric: np.ndarray, grid: int = 0, trim: float = 0.0
+                  ) -> tuple[np.ndarray, float, int]:
+    """Least squares for ``1 / d_metric = b + s(u, v) * d_relative`` over pixels where both are valid.
 
-    Returns (s, b, number of pixels used)."""
+    ``grid = 0`` is the seed's eq. 3.1 (one scale ``s``); ``grid = n`` lets the scale vary smoothly, as a
+    bilinear spline on n x n control points (a monocular model's smooth spatial bias), kept near one scale
+    by a small ridge. ``trim`` drops that share of the worst residuals and fits again (flying pixels at
+    edges, anything that changed between the capture and the frame). Returns (scale map, b, pixels)."""
     valid = (relative > 0) & (metric > 0) & np.isfinite(relative) & np.isfinite(metric)
     n = int(valid.sum())
     if n < 100:
         raise StepError(f"calibrate: only {n} pixels have both a reference and a predicted depth; "
                         "is the capture's depth empty or the video's first frame not the captured scene?")
-    A = np.stack([relative[valid], np.ones(n)], axis=1).astype(np.float64)
-    y = 1.0 / metric[valid].astype(np.float64)
-    (s, b), *_ = np.linalg.lstsq(A, y, rcond=None)
-    return float(s), float(b), n
+    v, u = np.nonzero(valid)
+    step = max(1, n // 40000)
+    v, u = v[::step], u[::step]
+    r = relative[v, u].astype(np.float64)
+    y = 1.0 / metric[v, u].astype(np.float64)
+    H, W = relative.shape
+    basis = spline_basis(u, v, W, H, grid)  # N x K
+    A = np.column_stack([basis * r[:, None], np.ones(len(r))])
+    keep = np.ones(len(r), dtype=bool)
+    for _ in range(3 if trim > 0 else 1):
+        coef = ridge(A[keep], y[keep], n_scale=basis.shape[1])
+        res = np.abs(A @ coef - y)
+        if trim > 0:
+            keep = res <= np.quantile(res, 1.0 - trim)
+    uu, vv = np.meshgrid(np.arange(W), np.arange(H))
+    scale = (spline_basis(uu.ravel(), vv.ravel(), W, H, grid) @ coef[:-1]).reshape(H, W)
+    return scale, float(coef[-1]), int(keep.sum())
 
 
-def calibrate(depth: DepthVideo, reference: np.ndarray, max_depth: float = 5.0) -> tuple[DepthVideo, dict]:
-    """Metric depth for the whole video from a fit on its first frame against the captured depth."""
+def spline_basis(u: np.ndarray, v: np.ndarray, W: int, H: int, n: int) -> np.ndarray:
+    """Bilinear hat functions on an n x n grid over the image (n = 0: one constant)."""
+    if n < 2:
+        return np.ones((len(u), 1))
+    gx = np.clip(u / (W - 1) * (n - 1), 0, n - 1)
+    gy = np.clip(v / (H - 1) * (n - 1), 0, n - 1)
+    hx = np.maximum(0.0, 1.0 - np.abs(gx[:, None] - np.arange(n)[None]))
+    hy = np.maximum(0.0, 1.0 - np.abs(gy[:, None] - np.arange(n)[None]))
+    return (hy[:, :, None] * hx[:, None, :]).reshape(len(u), n * n)
+
+
+def ridge(A: np.ndarray, y: np.ndarray, n_scale: int, lam: float = 1e-3) -> np.ndarray:
+    """Least squares with the scale coefficients pulled towards their common mean (not towards 0)."""
+    # the hats sum to one, so their columns summed are the plain relative values: the one-scale fit
+    s0 = np.linalg.lstsq(np.column_stack([A[:, :n_scale].sum(1), A[:, -1]]), y, rcond=None)[0]
+    if n_scale == 1:
+        return s0
+    w = lam * np.sqrt(len(y))
+    prior = np.hstack([np.eye(n_scale), np.zeros((n_scale, 1))]) * w
+    coef, *_ = np.linalg.lstsq(np.vstack([A, prior]), np.r_[y, np.full(n_scale, s0[0] * w)], rcond=None)
+    return coef
+
+
+def align_to_first(relative: np.ndarray, first: np.ndarray, trim: float) -> np.ndarray:
+    """Frame ``relative`` mapped affinely onto the first frame's relative values (a per-frame model's
+    scale and shift drift), fitted on the pixels that did not change (the worst ``trim`` share dropped)."""
+    valid = (relative > 0) & (first > 0)
+    if valid.sum() < 100:
+        return relative
+    a, b = relative[valid][::8].astype(np.float64), first[valid][::8].astype(np.float64)
+    keep = np.ones(len(a), dtype=bool)
+    for _ in range(3):
+        (alpha, beta), *_ = np.linalg.lstsq(np.column_stack([a[keep], np.ones(keep.sum())]), b[keep], rcond=None)
+        res = np.abs(alpha * a + beta - b)
+        keep = res <= np.quantile(res, 1.0 - trim) if trim > 0 else keep
+    return np.where(relative > 0, alpha * relative + beta, 0.0)
+
+
+def calibrate(depth: DepthVideo, reference: np.ndarray, max_depth: float = 5.0, grid: int = 6,
+              trim: float = 0.3) -> tuple[DepthVideo, dict]:
+    """Metric depth for the whole video from a fit on its first frame against the captured depth
+    (eq. 3.1, with a smooth scale map when ``grid`` > 0); every later frame is first aligned to the
+    first on its unchanged pixels. Frame 0 shows the captured scene, so it takes the captured depth where
+    that is valid (what the tracker registers on)."""
     if depth.kind == "metric":
         return depth, {"scale": 1.0, "shift": 0.0, "pixels": 0}
     if depth.depth.shape[1:] != reference.shape:
         raise StepError(f"calibrate: video depth is {depth.depth.shape[1:]} but the captured depth is "
                         f"{reference.shape}")
-    s, b, n = fit_disparity(depth.depth[0], reference)
-    disparity = b + s * depth.depth.astype(np.float64)
-    with np.errstate(divide="ignore"):
-        metric = np.where((depth.depth > 0) & (disparity > 1.0 / max_depth), 1.0 / disparity, 0.0)
-    return DepthVideo(depth=metric.astype(np.float32), kind="metric", truth=depth.truth), {
-        "scale": s, "shift": b, "pixels": n}
+    rel = depth.depth
+    scale, b, n = fit_disparity(rel[0], reference, grid, trim)
+    metric = np.zeros(rel.shape, dtype=np.float32)
+    for k in range(len(rel)):
+        r = rel[k].astype(np.float64) if k == 0 or trim <= 0 else align_to_first(rel[k], rel[0], trim)
+        disparity = b + scale * r
+        with np.errstate(divide="ignore"):
+            metric[k] = np.where((r > 0) & (disparity > 1.0 / max_depth), 1.0 / disparity, 0.0)
+    metric[0] = np.where(reference > 0, reference, metric[0])  # frame 0 is the captured scene: its own depth
+    return DepthVideo(depth=metric, kind="metric", truth=depth.truth), {
+        "scale": float(np.median(scale)), "shift": b, "pixels": n}
 
 
 def relative_trajectory(track: PoseTrack, grasp: str, target: str) -> np.ndarray:

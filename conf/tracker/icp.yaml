@@ -4,7 +4,7 @@ name: icp
 model_points: 4000    # points sampled on each mesh
 voxel: 0.004          # metres: the observed cloud's voxel size
 max_points: 600       # observed points kept per frame
-inlier: 0.004         # metres: an observed point this near the model agrees with it
+inlier: 0.006         # metres: an observed point this near the model agrees with it
 track_dist: 0.06      # metres: ICP's first correspondence distance from the predicted pose
 iterations: 20        # per ICP stage
 spins: 3              # turns about z per cube rotation at registration (24 x spins hypotheses)
@@ -14,3 +14,4 @@ tie: 0.05             # fits this close to the best score may be its symmetric t
 min_confidence: 0.6   # below: the track is lost on that frame (re-registration is tried)
 min_pixels: 30        # fewer masked depth pixels: nothing to track
 erode_px: 2           # the mask's edge pixels (mixed depth) are dropped
+retry_every: 4         # while lost, registration from scratch is tried on every n-th frame

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from plugins.common.o3d import open3d
 from registry import se3
 from registry.artifacts import Capture, Masks, Mesh
 from registry.contracts import MeshPlugin
@@ -43,7 +44,7 @@ def disparity(left: np.ndarray, right: np.ndarray, num_disparities: int, block_s
 
 def support_plane(depth: np.ndarray, K: np.ndarray, exclude: np.ndarray) -> tuple[np.ndarray, float]:
     """(unit normal pointing at the camera, offset) of the dominant plane in a depth image, ``n.p + c = 0``."""
-    import open3d as o3d
+    o3d = open3d()
 
     v, u = np.nonzero((depth > 0) & ~exclude)
     if len(u) < 500:
@@ -107,7 +108,7 @@ class StereoMesh(MeshPlugin):
         return Mesh(name=name, vertices=verts, faces=faces, T_cam_mesh=T_cam_mesh)
 
     def observed_points(self, capture: Capture, mask: np.ndarray, K: np.ndarray, name: str) -> np.ndarray:
-        import open3d as o3d
+        o3d = open3d()
 
         o = self.opts
         st = capture.stereo
@@ -228,7 +229,7 @@ def visible_solid(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np
 
 def surface(occ: np.ndarray, origin: np.ndarray, voxel: float, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """The closed surface of an occupancy grid: marching cubes, the largest piece, smoothed, decimated."""
-    import open3d as o3d
+    o3d = open3d()
     import trimesh
     from skimage.measure import marching_cubes
 

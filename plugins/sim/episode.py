@@ -9,7 +9,9 @@
                          then the task's physical success predicate on the simulator state
 
 Only the robot's handle is robot-specific; it is used through its contract alone.
-The observer reads the object poses from the simulator (a pose tracker that never loses the object).
+Object poses come from an observer, in the frames of the meshes the pipeline built (a reconstructed
+mesh has its own frame). ``TruthObserver`` reads them from the simulator (a tracker that never loses
+the object).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ import numpy as np
 from plugins.robot import motion
 from plugins.sim.planning import PREGRASP, choose_grasp, plan_open_loop, still_predicted
 from plugins.sim.recorder import Recorder
+from plugins.sim.replay import mesh_offset
 from plugins.sim.success import success
 from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
@@ -44,6 +47,21 @@ class Limits:
         check(self.speed > 0.0, "speed", f"must be > 0, got {self.speed}")
 
 
+class TruthObserver:
+    """The rollout's oracle: each object's pose read from the simulator, expressed in its mesh's frame."""
+
+    def __init__(self, world, meshes: dict[str, Mesh], prompts: Prompts):
+        self.world = world
+        self.offset = {}
+        for role, name in (("grasp", prompts.grasp), ("target", prompts.target)):
+            T = mesh_offset(meshes.get(name))
+            self.offset[role] = np.eye(4) if T is None else T
+
+    def pose(self, role: str) -> np.ndarray:
+        """T_world_mesh of ``role`` ("grasp" or "target") now."""
+        return self.world.pose(role) @ self.offset[role]
+
+
 def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next: np.ndarray, speed: float,
                  max_jump: float = 1.0) -> bool:
     """Move the hand to ``T_ee_next``: a straight Cartesian line if IK allows, else a joint-space move on
@@ -62,35 +80,36 @@ def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next
     return False
 
 
-def holding(handle: RobotHandle, world, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
+def holding(handle: RobotHandle, seen: TruthObserver, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
     """The object is still where the grasp put it in the hand (no slip, not dropped)."""
-    T = se3.inv(handle.ee_pose()) @ world.pose("grasp")
+    T = se3.inv(handle.ee_pose()) @ seen.pose("grasp")
     dt, dr = se3.distance(T, T_ee_obj)
     return dt < tol and np.degrees(dr) < 20.0
 
 
-def approach_and_grasp(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
+def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
                        meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits, policy_seed: int):
     """Grasp the object; ``(T_ee_obj, None)`` when held, else ``(None, failed Episode)``."""
-    T_world_target = world.pose("target")  # observed once: the target stays still
-    rel0 = se3.inv(T_world_target) @ world.pose("grasp")
+    T_world_target = seen.pose("target")  # observed once: the target stays still
+    T_world_obj = seen.pose("grasp")
+    rel0 = se3.inv(T_world_target) @ T_world_obj
     plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
     policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the plan's first
     final_world = np.stack([T_world_target @ T for T in plan[-5:]])
-    grasps = grasp.propose(meshes[prompts.grasp], world.pose("grasp"), meshes[prompts.target], T_world_target,
+    grasps = grasp.propose(meshes[prompts.grasp], T_world_obj, meshes[prompts.target], T_world_target,
                            final_world, handle.gripper)
     if not grasps:
         return None, Episode(False, "grasp_failed", 0, {"grasps": 0.0})
     path_world = np.stack([T_world_target @ T for T in plan])
     grasp_body = world.body_id("grasp")
-    chosen = choose_grasp(handle, grasps, world.pose("grasp"), path_world,
+    chosen = choose_grasp(handle, grasps, T_world_obj, path_world,
                           avoid=lambda q: handle.arm_collides(q, [grasp_body]))
     if chosen is None:
         return None, Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))})
     g, q_pre, _ = chosen
     rec.phase = "approach"
     motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
-    T_grasp = world.pose("grasp") @ g.T_obj_ee
+    T_grasp = seen.pose("grasp") @ g.T_obj_ee
     if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
                                  settle_timeout=0.5):
         return None, Episode(False, "ik_unreachable", 0)
@@ -98,17 +117,17 @@ def approach_and_grasp(world, handle: RobotHandle, policy: PolicyRunner, grasp: 
     motion.actuate_gripper(rec.step, handle, close=True, duration=0.6)
     if handle.gripper_opening() < 0.3 * g.width or not handle.touching(grasp_body):
         return None, Episode(False, "grasp_failed", 0, {"opening": handle.gripper_opening()})
-    return se3.inv(handle.ee_pose()) @ world.pose("grasp"), None
+    return se3.inv(handle.ee_pose()) @ seen.pose("grasp"), None
 
 
-def manipulate(world, handle: RobotHandle, policy: PolicyRunner, T_ee_obj: np.ndarray, rec: Recorder,
-               lim: Limits) -> tuple[int, Episode | None]:
+def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, T_ee_obj: np.ndarray,
+               rec: Recorder, lim: Limits) -> tuple[int, Episode | None]:
     """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode."""
-    T_world_target = world.pose("target")
+    T_world_target = seen.pose("target")
     rec.phase = "policy"
     steps, progress = 0, 0.0
     for steps in range(1, lim.max_steps + 1):
-        T_world_obj = world.pose("grasp")
+        T_world_obj = seen.pose("grasp")
         rel = se3.inv(T_world_target) @ T_world_obj
         pred, progress = policy.predict(rel)
         rec.progress = progress
@@ -119,7 +138,7 @@ def manipulate(world, handle: RobotHandle, policy: PolicyRunner, T_ee_obj: np.nd
         T_ee_next = T_world_obj_next @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
         if not step_towards(rec, handle, T_ee, T_ee_next, lim.speed):
             return steps, Episode(False, "ik_unreachable", steps, {"progress": progress})
-        if not holding(handle, world, T_ee_obj):
+        if not holding(handle, seen, T_ee_obj):
             return steps, Episode(False, "slip", steps, {"progress": progress})
     return steps, Episode(False, "timeout", steps, {"progress": progress})
 
@@ -152,12 +171,14 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
     world.set_pose("grasp", T_world_start)
     world.fill_particles()
     world.settle(0.3)
-    T_ee_obj, failed = approach_and_grasp(world, handle, policy, grasp, meshes, prompts, rec, lim, policy_seed)
+    seen = TruthObserver(world, meshes, prompts)
+    T_world_start_seen = seen.pose("grasp")
+    T_ee_obj, failed = approach_and_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim, policy_seed)
     if failed:
         return failed
-    steps, failed = manipulate(world, handle, policy, T_ee_obj, rec, lim)
+    steps, failed = manipulate(seen, handle, policy, T_ee_obj, rec, lim)
     if failed:
         return failed
-    retract(world, handle, task, T_world_start, T_ee_obj, rec, lim)
+    retract(world, handle, task, T_world_start_seen, T_ee_obj, rec, lim)
     ok, err = success(task, world)
     return Episode(ok, "" if ok else "predicate_missed", steps, err)

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from plugins.common.o3d import open3d
 from registry import se3
 from registry.artifacts import Camera, DepthVideo, Masks, Mesh, PoseTrack, Video
 from registry.contracts import TrackerPlugin
@@ -35,6 +36,13 @@ def backproject(depth: np.ndarray, mask: np.ndarray, K: np.ndarray) -> np.ndarra
     v, u = np.nonzero(mask & (depth > 0))
     z = depth[v, u].astype(np.float64)
     return np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+
+
+def voxel_filter(pts: np.ndarray, voxel: float) -> np.ndarray:
+    """One point (the first, in pixel order) per occupied voxel: deterministic, unlike a hash-map filter
+    run in parallel."""
+    _, first = np.unique(np.floor(pts / voxel).astype(np.int64), axis=0, return_index=True)
+    return pts[np.sort(first)]
 
 
 def orientation_hypotheses(spins: int = 3) -> np.ndarray:
@@ -65,7 +73,7 @@ class Model:
     """One object's mesh, ready for ICP (points with normals), silhouettes and ADD."""
 
     def __init__(self, mesh: Mesh, n_points: int, max_faces: int = 600, seed: int = 0):
-        import open3d as o3d
+        o3d = open3d()
         import trimesh
 
         tm = mesh.to_trimesh()
@@ -102,7 +110,7 @@ def coarse(tm, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """The mesh with at most ``max_faces`` faces (quadric decimation), for silhouettes."""
     if len(tm.faces) <= max_faces:
         return np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces, dtype=np.int64)
-    import open3d as o3d
+    o3d = open3d()
 
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(tm.vertices), o3d.utility.Vector3iVector(tm.faces))
     m = m.simplify_quadric_decimation(max_faces)
@@ -127,8 +135,10 @@ class ObjectTracker:
             self.lost_frames += 1
             return self.T, 0.0, False
         fit = self.follow(obs, mask) if self.T is not None else None
-        if fit is None or fit.confidence < self.o.min_confidence:
-            again = self.register(obs, mask, extra=None if self.T is None else [self.T])
+        retry = self.lost_frames % self.o.retry_every == 0  # a global search is dear: not on every lost frame
+        if (fit is None or fit.confidence < self.o.min_confidence) and retry:
+            again = self.register(obs, mask, extra=None if self.T is None else [self.T],
+                                  prefer=None if self.T is None else self.T[:3, :3])
             if again is not None and (fit is None or again.confidence > fit.confidence):
                 fit = again
         if fit is None or fit.confidence < self.o.min_confidence:
@@ -140,7 +150,7 @@ class ObjectTracker:
 
     def observe(self, depth: np.ndarray, mask: np.ndarray):
         """The mask's depth points (eroded: edge pixels mix object and background), downsampled."""
-        import open3d as o3d
+        o3d = open3d()
 
         if self.o.erode_px > 0:
             core = cv2.erode(mask.astype(np.uint8), np.ones((2 * self.o.erode_px + 1,) * 2, np.uint8)) > 0
@@ -149,21 +159,20 @@ class ObjectTracker:
         pts = backproject(depth, mask, self.K)
         if len(pts) < self.o.min_pixels:
             return None
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(self.o.voxel)
-        if len(cloud.points) > self.o.max_points:
-            step = int(np.ceil(len(cloud.points) / self.o.max_points))
-            cloud = cloud.uniform_down_sample(step)
-        return cloud
+        pts = voxel_filter(pts, self.o.voxel)
+        if len(pts) > self.o.max_points:
+            pts = pts[:: int(np.ceil(len(pts) / self.o.max_points))]
+        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
 
     # -- ICP and its score ---------------------------------------------------------------------------
     def icp(self, obs, T_cam_obj: np.ndarray, max_dist: float, iterations: int) -> np.ndarray:
         """Refined T_cam_obj: point-to-plane ICP of the observed points onto the model."""
-        import open3d as o3d
+        o3d = open3d()
 
         reg = o3d.pipelines.registration
         result = reg.registration_icp(
             obs, self.model.cloud, max_dist, se3.inv(T_cam_obj),
-            reg.TransformationEstimationPointToPlane(),
+            reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=max_dist)),
             reg.ICPConvergenceCriteria(max_iteration=iterations, relative_fitness=1e-5, relative_rmse=1e-5))
         return se3.inv(np.asarray(result.transformation))
 
@@ -215,14 +224,17 @@ class ObjectTracker:
         return max(fits, key=lambda f: f.confidence)
 
     def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
-                 depth: np.ndarray | None = None) -> Fit | None:
-        """Global search over orientations; the best-scoring fit (ties to the reference orientation)."""
+                 depth: np.ndarray | None = None, prefer: np.ndarray | None = None) -> Fit | None:
+        """Global search over orientations; the best-scoring fit, its symmetric twins resolved towards
+        ``prefer`` (a rotation: the last good pose's, when the track was lost) or else the reference."""
+        o3d = open3d()
+
         pts = np.asarray(obs.points)
         c = pts.mean(0)
         c = c + self.model.radius * 0.5 * c / np.linalg.norm(c)  # the centre lies behind the surface seen
         grid = [se3.make(R, c - R @ self.model.centre) for R in self.hypotheses()]
         near = list(extra or []) + ([] if self.model.reference is None else [np.asarray(self.model.reference)])
-        coarse = obs.voxel_down_sample(2 * self.o.voxel)
+        coarse = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_filter(pts, 2 * self.o.voxel)))
         fits = []
         for T0, far in [(T, False) for T in near] + [(T, True) for T in grid]:
             T = T0
@@ -237,7 +249,7 @@ class ObjectTracker:
         if best <= 0:
             return None
         top = max(fits, key=lambda f: f.score)
-        ref = self.reference_rotation()
+        ref = prefer if prefer is not None else self.reference_rotation()
         if ref is None:
             return top
         # a symmetric object fits as well turned onto itself: of the poses that put the surface where the
@@ -295,7 +307,7 @@ class IcpTracker(TrackerPlugin):
         model_points: int = 4000  # points sampled on each mesh
         voxel: float = 0.004  # metres: the observed cloud's voxel size
         max_points: int = 600  # observed points kept per frame (after the voxel grid)
-        inlier: float = 0.004  # metres: an observed point this near the model agrees with it
+        inlier: float = 0.006  # metres: an observed point this near the model agrees with it
         track_dist: float = 0.06  # metres: ICP's correspondence distance from the previous pose
         iterations: int = 20  # per ICP stage
         spins: int = 3  # turns about z per cube rotation at registration (24 x spins hypotheses)
@@ -305,9 +317,10 @@ class IcpTracker(TrackerPlugin):
         min_confidence: float = 0.6  # below: the track is lost on that frame
         min_pixels: int = 30  # fewer masked depth pixels: nothing to track
         erode_px: int = 2  # the mask's edge pixels (mixed depth) are dropped
+        retry_every: int = 4  # while lost, registration from scratch is tried on every n-th frame
 
         def __post_init__(self):
-            for k in ("model_points", "max_points", "iterations", "spins", "min_pixels"):
+            for k in ("model_points", "max_points", "iterations", "spins", "min_pixels", "retry_every"):
                 check(getattr(self, k) >= 1, k, f"must be >= 1, got {getattr(self, k)}")
             for k in ("voxel", "inlier", "track_dist"):
                 check(getattr(self, k) > 0, k, f"must be > 0 (metres), got {getattr(self, k)}")
