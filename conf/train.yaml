@@ -9,7 +9,7 @@ defaults:
   - interpolator: flow
   - depth: sim
   - segmenter: color
-  - mesh: stereo
+  - mesh: sim
   - tracker: icp
   - filter: trajectory
   - policy: spot

@@ -74,6 +74,14 @@ class NodeLog:
                 vals.setdefault(k, []).append(v)
         return {k: sum(v) / len(v) for k, v in vals.items()}
 
+    def metrics_by_node(self) -> dict[str, dict[str, float]]:
+        """Mean of each quality metric per node, over its runs that reported it (DAG order kept by caller)."""
+        vals: dict[str, dict[str, list[float]]] = {}
+        for r in self.records:
+            for k, v in r.metrics.items():
+                vals.setdefault(r.node, {}).setdefault(k, []).append(v)
+        return {n: {k: sum(v) / len(v) for k, v in m.items()} for n, m in vals.items()}
+
     def summary(self) -> dict[str, dict]:
         out: dict[str, dict] = {}
         for r in self.records:

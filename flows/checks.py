@@ -47,6 +47,8 @@ def before_work(cfg: DictConfig, dag: list[Node], settings: Settings) -> dict:
     # a robot whose description cannot be used fails here, not after the demos are made (built once:
     # the run uses this same instance)
     settings.plugin("robot")
+    # plugins that work together: the evaluator checks the plugins it is handed (e.g. an online tracker)
+    settings.plugin("evaluator").check_uses({k: settings.plugin(k) for k in ("segmenter", "tracker")})
     return task
 
 

@@ -24,6 +24,15 @@ def node_table(summary: dict[str, dict], order: list[str]) -> str:
 
 
 # -- plots ------------------------------------------------------------------------------------------
+def quality_table(by_node: dict[str, dict[str, float]], order: list[str]) -> str:
+    """Each stage's quality against the sim's truth (means over its runs), in DAG order."""
+    rows = ["| stage | metric | value |", "|---|---|---:|"]
+    for node in order:
+        for k, v in sorted(by_node.get(node, {}).items()):
+            rows.append(f"| {node} | {k} | {v:.4g} |")
+    return "\n".join(rows)
+
+
 def plot_trajectories(demos: list, keep: list[bool], path: Path) -> Path:
     import matplotlib
 
@@ -75,6 +84,8 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     outdir = Path(hydra_cfg.runtime.output_dir)
     table = node_table(summary, order(dag))
     (outdir / "nodes.md").write_text(table + "\n")
+    quality = quality_table(nodes.metrics_by_node(), [n.name for n in dag])
+    (outdir / "quality.md").write_text(quality + "\n")
 
     exp_id = tracking.setup(cfg.mlflow.tracking_uri, cfg.mlflow.experiment)
     tags = {"task": cfg.task.name, "robot": result.robot, "marionette.commit": tracking.code_commit()}
@@ -114,6 +125,7 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
         cfg_path.write_text(OmegaConf.to_yaml(cfg, resolve=True))
         mlflow.log_artifact(str(cfg_path))
         mlflow.log_artifact(str(outdir / "nodes.md"))
+        mlflow.log_artifact(str(outdir / "quality.md"))
         if Path(policy["path"]).exists():
             mlflow.log_artifact(policy["path"], "checkpoint")
         mlflow.log_artifact(str(plot_trajectories(demos, verdict.keep, outdir / "trajectories.png")))
@@ -129,6 +141,8 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     hits = sum(s["hits"] for s in summary.values())
     runs = sum(s["runs"] for s in summary.values())
     print(table)
+    if quality.count("\n") > 1:
+        print("quality against the simulator's truth:\n" + quality)
     print(f"cache: {hits}/{runs} node runs were cache hits"
           + (" (every node)" if hits == runs else ""))
     print(f"demos kept: {sum(verdict.keep)}/{len(verdict.keep)}"

@@ -90,10 +90,11 @@ def train_policy(policy, demos: list[Demo], filter: FilterVerdict, out_path: str
     return policy.train(steps.kept(demos, filter), out_path)
 
 
-def evaluate_policy(evaluator, robot, grasp, policy, trained: dict, mesh: dict, prompter: Prompts, eval_task,
-                    eval):
+def evaluate_policy(evaluator, robot, grasp, policy, segmenter, tracker, trained: dict, mesh: dict,
+                    prompter: Prompts, eval_task, eval):
     runner = policy.load(trained["path"])
-    return evaluator.evaluate(eval_task, robot, runner, grasp, mesh, prompter, **eval)
+    return evaluator.evaluate(eval_task, robot, runner, grasp, mesh, prompter, **eval, segmenter=segmenter,
+                              tracker=tracker)
 
 
 # -- the DAG --------------------------------------------------------------------------------------------
@@ -113,7 +114,7 @@ DAG = [
     Node("demos", make_demos, config="keyframes", inputs=("tracker", "prompter")),
     Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "prompter", "task")),
     Node("trained", train_policy, kind="policy", inputs=("demos", "filter"), side_file=".pt"),
-    Node("evaluate", evaluate_policy, kind="evaluator", uses=("robot", "grasp", "policy"),
+    Node("evaluate", evaluate_policy, kind="evaluator", uses=("robot", "grasp", "policy", "segmenter", "tracker"),
          inputs=("trained", "mesh", "prompter", "eval_task", "eval")),
 ]
 validate(DAG, PARAMS)

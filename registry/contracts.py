@@ -115,6 +115,15 @@ class TrackerPlugin(Plugin):
     ) -> PoseTrack:
         """Register every mesh on frame 0 (from its mask), then track it through the video."""
 
+    def tracks_online(self) -> bool:
+        """Whether ``follow`` works (the rollout's camera observer needs it)."""
+        return type(self).follow is not TrackerPlugin.follow
+
+    def follow(self, mesh: Mesh, camera: Camera):
+        """An online tracker of one object: ``first(depth, mask)`` then ``update(depth, mask)`` per frame,
+        each giving ``(T_cam_obj or None, confidence, valid)``."""
+        raise NotImplementedError(f"{type(self).__name__} cannot track online")
+
 
 class FilterPlugin(Plugin):
     kind = "filter"
@@ -265,10 +274,15 @@ class EvaluatorPlugin(Plugin):
     @abstractmethod
     def evaluate(self, task: dict, robot: RobotPlugin, policy: PolicyRunner, grasp: GraspPlugin,
                  meshes: dict[str, Mesh], prompts: Prompts, episodes: int, seed: int,
-                 record_video: bool, only: list[int] | None = None) -> EvalResult:
+                 record_video: bool, only: list[int] | None = None, segmenter: SegmenterPlugin | None = None,
+                 tracker: TrackerPlugin | None = None) -> EvalResult:
         """``episodes`` episodes from initial scenes drawn by ``seed`` (never the demo scenes); with
         ``only``, just those episode indices. Episode ``i`` depends only on ``(seed, i)``: the policy is
-        reset with a seed of its own (``PolicyRunner.reset``)."""
+        reset with a seed of its own (``PolicyRunner.reset``). ``segmenter`` and ``tracker`` are the
+        pipeline's, for an evaluator that perceives the objects as the pipeline does."""
+
+    def check_uses(self, plugins: dict[str, Plugin]) -> None:
+        """Raise a ``ConfigError`` at start when the plugins it will be handed cannot work with it."""
 
 
 KINDS: dict[str, type[Plugin]] = {

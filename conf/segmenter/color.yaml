@@ -3,3 +3,6 @@ name: color
 min_area: 80       # pixels; smaller blobs are noise
 join_px: 4         # blobs this close to the main one belong to the same object (split by a string)
 close_px: 2        # morphological closing radius
+shade_tol: 0.04    # chromaticity distance within which a darker pixel is the same surface (0: no growth)
+shade_floor: 40.0  # brightness (r + g + b) below which a pixel is shadow, not object
+track: true        # later frames keep to the blob overlapping the previous frame's mask

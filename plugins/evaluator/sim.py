@@ -10,12 +10,13 @@ import numpy as np
 from tqdm import tqdm
 
 from plugins.sim.episode import Limits, run_episode
+from plugins.sim.observe import CameraObserver
 from plugins.sim.recorder import Recorder
 from plugins.sim.scenes import sample_scenes
 from plugins.sim.world import SimWorld
 from registry.artifacts import EvalResult, Mesh, Prompts
-from registry.contracts import EvaluatorPlugin, GraspPlugin, PolicyRunner, RobotPlugin
-from registry.options import check
+from registry.contracts import EvaluatorPlugin, GraspPlugin, PolicyRunner, RobotPlugin, SegmenterPlugin, TrackerPlugin
+from registry.options import ConfigError, check
 
 log = logging.getLogger("marionette.eval")
 
@@ -28,14 +29,29 @@ def episode_seed(seed: int, episode: int) -> int:
 class SimEvaluator(EvaluatorPlugin):
     version = "1"
 
-    Options = Limits  # how each episode runs: steps, the progress threshold, settling, hand speed
+    Options = Limits  # how each episode runs: steps, the progress threshold, settling, hand speed, observer
+
+    def check_uses(self, plugins: dict) -> None:
+        seg, trk = plugins.get("segmenter"), plugins.get("tracker")
+        if self.opts.observe == "camera" and (seg is None or trk is None or not trk.tracks_online()):
+            raise ConfigError(f"evaluator.observe=camera: the rollout sees through the segmenter and an online "
+                              f"tracker, and {type(trk).__name__ if trk is not None else 'no tracker'} cannot "
+                              "track online (use tracker=icp, or evaluator.observe=sim for the simulator's poses)")
 
     def evaluate(self, task: dict, robot: RobotPlugin, policy: PolicyRunner, grasp: GraspPlugin,
                  meshes: dict[str, Mesh], prompts: Prompts, episodes: int, seed: int,
-                 record_video: bool, only: list[int] | None = None) -> EvalResult:
+                 record_video: bool, only: list[int] | None = None, segmenter: SegmenterPlugin | None = None,
+                 tracker: TrackerPlugin | None = None) -> EvalResult:
         """``only`` runs just those episode indices (the others are skipped, not run): episode 7 alone
-        is the same episode as episode 7 of the whole run."""
+        is the same episode as episode 7 of the whole run. With ``observe: camera`` the objects are seen
+        through ``segmenter`` and ``tracker`` (which must track online)."""
         lim = self.opts
+        observer = None
+        if lim.observe == "camera":
+            self.check_uses({"segmenter": segmenter, "tracker": tracker})
+
+            def observer(world):
+                return CameraObserver(world, meshes, prompts, segmenter, tracker)
         world = SimWorld(task, robot=robot, particles=True)
         handle = robot.bind(world.model, world.data)
         starts = sample_scenes(task, episodes, held_out=True, seed=seed)
@@ -47,7 +63,7 @@ class SimEvaluator(EvaluatorPlugin):
             for i in bar:
                 rec = Recorder(world, record=record_video and i == indices[0])
                 ep = run_episode(world, handle, policy, grasp, meshes, prompts, starts[i], task, rec, lim,
-                                 policy_seed=episode_seed(seed, i))
+                                 policy_seed=episode_seed(seed, i), observer=observer)
                 results.append(ep)
                 if rec.frames:
                     video = np.stack(rec.frames)

@@ -2,8 +2,14 @@
 
 A stand-in for Grounded SAM that reads only the image and the prompts. All prompts are segmented in one
 pass: every pixel has exactly one palette name, so a pixel can go to one prompt at most (the global
-suppression the seed needs); per prompt, the largest blob of its colour is kept, with blobs close to it
-(an object split by a string or the gripper).
+suppression the seed needs). Per prompt:
+
+* which blob: on the first frame the largest of its colour; later, the one overlapping the previous
+  frame's mask most (temporal consistency: a same-coloured distractor elsewhere is not taken), the
+  largest again if none does; blobs close to it join it (an object split by a string or the gripper);
+* shaded sides: the mask grows into connected pixels of the same chromaticity (colour with brightness
+  divided out), down to a low brightness, so the dark side of an object under a directional light is
+  kept although its palette name is "black" or "brown".
 """
 from __future__ import annotations
 
@@ -18,12 +24,17 @@ from registry.contracts import SegmenterPlugin
 from registry.options import check
 
 
-def _main_blob(mask: np.ndarray, min_area: int, join_px: int) -> tuple[np.ndarray, float]:
+def _main_blob(mask: np.ndarray, min_area: int, join_px: int, previous: np.ndarray | None = None
+               ) -> tuple[np.ndarray, float]:
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
     if n <= 1:
         return np.zeros_like(mask, dtype=bool), 0.0
     areas = stats[1:, cv2.CC_STAT_AREA]
     best = 1 + int(np.argmax(areas))
+    if previous is not None and previous.any():
+        overlap = np.bincount(labels[previous].ravel(), minlength=n)[1:]
+        if overlap.max() > 0:
+            best = 1 + int(np.argmax(overlap))
     if areas[best - 1] < min_area:
         return np.zeros_like(mask, dtype=bool), 0.0
     keep = labels == best
@@ -36,33 +47,61 @@ def _main_blob(mask: np.ndarray, min_area: int, join_px: int) -> tuple[np.ndarra
     return keep, score
 
 
+def chromaticity(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H x W x 2 chromaticity r/(r+g+b), g/(r+g+b); H x W brightness r+g+b in [0, 765])."""
+    f = rgb.astype(np.float32)
+    total = f.sum(-1)
+    return f[..., :2] / np.maximum(total, 1.0)[..., None], total
+
+
+def grow_shaded(mask: np.ndarray, chroma: np.ndarray, bright: np.ndarray, tol: float, floor: float,
+                free: np.ndarray) -> np.ndarray:
+    """``mask`` with the connected pixels of its chromaticity (within ``tol``) and brightness >= ``floor``."""
+    if mask.sum() < 20:
+        return mask
+    ref = np.median(chroma[mask], axis=0)
+    like = (np.linalg.norm(chroma - ref, axis=-1) < tol) & (bright >= floor) & free
+    n, labels = cv2.connectedComponents((like | mask).astype(np.uint8))
+    touching = np.unique(labels[mask])
+    return np.isin(labels, touching[touching > 0]) & (like | mask)
+
+
 class ColorSegmenter(SegmenterPlugin):
-    version = "1"
+    version = "2"
 
     @dataclass(frozen=True)
     class Options:
         min_area: int = 80  # pixels; smaller blobs are noise
         join_px: int = 4  # blobs this close to the main one belong to the same object (split by a string)
         close_px: int = 2  # morphological closing radius
+        shade_tol: float = 0.04  # chromaticity distance within which a darker pixel is the same surface
+        shade_floor: float = 40.0  # brightness (r + g + b) below which a pixel is shadow, not object
+        track: bool = True  # later frames keep to the blob that overlaps the previous frame's mask
 
         def __post_init__(self):
-            for k in ("min_area", "join_px", "close_px"):
+            for k in ("min_area", "join_px", "close_px", "shade_tol", "shade_floor"):
                 check(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
 
     def segment(self, video: Video, prompts: list[str]) -> Masks:
         o = self.opts
         frames = video.frames
         colours = [PALETTE.index(split_name(p)[0]) for p in prompts]
+        chromatic = [split_name(p)[0] not in ("white", "gray", "black") for p in prompts]
         T, H, W = frames.shape[:3]
         index = np.zeros((T, H, W), dtype=np.uint8)
         scores = np.zeros((T, len(prompts)), dtype=np.float32)
         kernel = np.ones((2 * o.close_px + 1,) * 2, np.uint8)
         for t in range(T):
             names = name_pixels(frames[t])
+            chroma, bright = chromaticity(frames[t]) if o.shade_tol > 0 else (None, None)
             for i, c in enumerate(colours):
                 raw = names == c
                 if o.close_px:
                     raw = cv2.morphologyEx(raw.astype(np.uint8), cv2.MORPH_CLOSE, kernel) > 0
-                mask, scores[t, i] = _main_blob(raw & (index[t] == 0), o.min_area, o.join_px)
+                free = index[t] == 0
+                prev = index[t - 1] == i + 1 if (o.track and t > 0) else None
+                mask, scores[t, i] = _main_blob(raw & free, o.min_area, o.join_px, prev)
+                if o.shade_tol > 0 and chromatic[i] and mask.any():  # a grey's shade is the table's grey
+                    mask = grow_shaded(mask, chroma, bright, o.shade_tol, o.shade_floor, free)
                 index[t][mask] = i + 1
         return Masks(labels=list(prompts), index=index, scores=scores)

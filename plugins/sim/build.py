@@ -48,9 +48,9 @@ def _options_and_visual(spec: mujoco.MjSpec, width: int, height: int) -> None:
     vis.global_.offwidth = max(width, 1280)
     vis.global_.offheight = max(height, 960)
     vis.quality.offsamples = 0
-    vis.quality.shadowsize = 0
-    vis.headlight.ambient = [0.25, 0.25, 0.25]
-    vis.headlight.diffuse = [0.35, 0.35, 0.35]
+    vis.quality.shadowsize = 2048  # the key light casts shadows
+    vis.headlight.ambient = [0.15, 0.15, 0.15]
+    vis.headlight.diffuse = [0.12, 0.12, 0.12]
     vis.headlight.specular = [0.0, 0.0, 0.0]
     vis.rgba.haze = [0.0, 0.0, 0.0, 1.0]
     spec.stat.extent = 2.0
@@ -68,10 +68,12 @@ def build_spec(task: dict, T_world_cam: np.ndarray, fovy: float, width: int, hei
     _options_and_visual(spec, width, height)
 
     wb = spec.worldbody
-    for d, pos in (([0.3, 0.6, -1.0], [-0.3, -0.6, 2.0]), ([-0.4, 0.3, -1.0], [1.0, -0.6, 2.0])):
+    # a directional key light with shadows and a weak fill: objects have a lit and a shaded side, as under
+    # a room's lamp (a segmenter must hold the shaded side, not only the lit one)
+    for d, pos, level, shadow in (([0.3, 0.6, -1.0], [-0.3, -0.6, 2.0], 0.85, True),
+                                  ([-0.4, 0.3, -1.0], [1.0, -0.6, 2.0], 0.2, False)):
         wb.add_light(name=f"light{len(spec.lights)}", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                     dir=d, pos=pos, diffuse=[0.45, 0.45, 0.45], specular=[0.05, 0.05, 0.05],
-                     castshadow=False)
+                     dir=d, pos=pos, diffuse=[level] * 3, specular=[0.05, 0.05, 0.05], castshadow=shadow)
     # table: an infinite collision plane at z = 0 (native multi-contact with boxes and cylinders)
     # drawn as a dark slab of finite size; beyond it the void renders black, depth invalid
     wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.6, 0.75, 0.01],

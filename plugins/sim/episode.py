@@ -9,9 +9,9 @@
                          then the task's physical success predicate on the simulator state
 
 Only the robot's handle is robot-specific; it is used through its contract alone.
-Object poses come from an observer, in the frames of the meshes the pipeline built (a reconstructed
-mesh has its own frame). ``TruthObserver`` reads them from the simulator (a tracker that never loses
-the object).
+Object poses come from an observer (``plugins/sim/observe.py``: the camera with the configured segmenter
+and tracker, or the simulator's truth), in the frames of the meshes the pipeline built (a reconstructed
+mesh has its own frame). When the tracker loses the object, the episode fails with ``track_lost``.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ import numpy as np
 from plugins.robot import motion
 from plugins.sim.planning import PREGRASP, choose_grasp, plan_open_loop, still_predicted
 from plugins.sim.recorder import Recorder
-from plugins.sim.replay import mesh_offset
+from plugins.sim.observe import TrackLost, TruthObserver
 from plugins.sim.success import success
 from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
@@ -39,27 +39,14 @@ class Limits:
     progress_done: float = 0.95  # the move phase ends once the predicted progress exceeds this
     settle_seconds: float = 1.0  # after the retract, before the success predicate
     speed: float = 0.12  # m/s of the end effector while following the policy
+    observe: str = "camera"  # camera: segmenter and tracker on the rendered camera; sim: the simulator's poses
 
     def __post_init__(self):
         check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
         check(0.0 < self.progress_done <= 1.0, "progress_done", f"must be in (0, 1], got {self.progress_done}")
         check(self.settle_seconds >= 0.0, "settle_seconds", f"must be >= 0, got {self.settle_seconds}")
         check(self.speed > 0.0, "speed", f"must be > 0, got {self.speed}")
-
-
-class TruthObserver:
-    """The rollout's oracle: each object's pose read from the simulator, expressed in its mesh's frame."""
-
-    def __init__(self, world, meshes: dict[str, Mesh], prompts: Prompts):
-        self.world = world
-        self.offset = {}
-        for role, name in (("grasp", prompts.grasp), ("target", prompts.target)):
-            T = mesh_offset(meshes.get(name))
-            self.offset[role] = np.eye(4) if T is None else T
-
-    def pose(self, role: str) -> np.ndarray:
-        """T_world_mesh of ``role`` ("grasp" or "target") now."""
-        return self.world.pose(role) @ self.offset[role]
+        check(self.observe in ("camera", "sim"), "observe", f"must be 'camera' or 'sim', got '{self.observe}'")
 
 
 def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next: np.ndarray, speed: float,
@@ -81,10 +68,11 @@ def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next
 
 
 def holding(handle: RobotHandle, seen: TruthObserver, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
-    """The object is still where the grasp put it in the hand (no slip, not dropped)."""
-    T = se3.inv(handle.ee_pose()) @ seen.pose("grasp")
+    """The object is still where the grasp put it in the hand (no slip, not dropped). Judged on the
+    position: a tracker's turn of a near-symmetric object about its axis is not a slip."""
+    T = se3.inv(handle.ee_pose()) @ seen.pose("grasp", guess=handle.ee_pose() @ T_ee_obj)
     dt, dr = se3.distance(T, T_ee_obj)
-    return dt < tol and np.degrees(dr) < 20.0
+    return dt < tol and np.degrees(dr) < 45.0
 
 
 def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
@@ -127,7 +115,7 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, T
     rec.phase = "policy"
     steps, progress = 0, 0.0
     for steps in range(1, lim.max_steps + 1):
-        T_world_obj = seen.pose("grasp")
+        T_world_obj = seen.pose("grasp", guess=handle.ee_pose() @ T_ee_obj)  # held: it moves with the hand
         rel = se3.inv(T_world_target) @ T_world_obj
         pred, progress = policy.predict(rel)
         rec.progress = progress
@@ -163,22 +151,34 @@ def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T
 
 def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin, meshes: dict[str, Mesh],
                 prompts: Prompts, T_world_start: np.ndarray, task: dict, rec: Recorder, lim: Limits,
-                policy_seed: int) -> Episode:
-    """One episode; the policy is reset with ``policy_seed`` before the plan and again before the loop."""
+                policy_seed: int, observer=None) -> Episode:
+    """One episode; the policy is reset with ``policy_seed`` before the plan and again before the loop.
+    ``observer(world)`` makes the episode's observer (default: the simulator's truth)."""
     policy.reset(policy_seed)
     mujoco.mj_resetData(world.model, world.data)
     handle.reset()
     world.set_pose("grasp", T_world_start)
     world.fill_particles()
     world.settle(0.3)
-    seen = TruthObserver(world, meshes, prompts)
-    T_world_start_seen = seen.pose("grasp")
-    T_ee_obj, failed = approach_and_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim, policy_seed)
-    if failed:
-        return failed
-    steps, failed = manipulate(seen, handle, policy, T_ee_obj, rec, lim)
-    if failed:
-        return failed
+    seen = observer(world) if observer is not None else TruthObserver(world, meshes, prompts)
+    try:
+        T_world_start_seen = seen.pose("grasp")
+        T_ee_obj, failed = approach_and_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim,
+                                              policy_seed)
+        if failed:
+            return with_track_error(failed, seen)
+        steps, failed = manipulate(seen, handle, policy, T_ee_obj, rec, lim)
+        if failed:
+            return with_track_error(failed, seen)
+    except TrackLost:
+        return with_track_error(Episode(False, "track_lost", 0, {}), seen)
     retract(world, handle, task, T_world_start_seen, T_ee_obj, rec, lim)
     ok, err = success(task, world)
-    return Episode(ok, "" if ok else "predicate_missed", steps, err)
+    return with_track_error(Episode(ok, "" if ok else "predicate_missed", steps, err), seen)
+
+
+def with_track_error(ep: Episode, seen) -> Episode:
+    """The episode with the observer's mean position error (m) against the truth, where it has one."""
+    if getattr(seen, "errors", None):
+        ep.final_error["track_err_m"] = float(np.mean(seen.errors))
+    return ep

@@ -172,3 +172,13 @@ def mesh_quality(meshes: dict, inputs: dict) -> dict:
     r = np.array(rows, dtype=float)
     return {"mesh_chamfer_m": float(r[:, 0].mean()), "mesh_volume_err": float(r[:, 1].mean()),
             "mesh_extent_err": float(r[:, 2].mean()), "mesh_watertight": float(r[:, 3].min())}
+
+
+def rollout_quality(result, inputs: dict) -> dict:
+    """The rollout's perception: mean position error (m) of the observed grasped object and target
+    against the truth, over the episodes that observed through the camera; the share lost."""
+    errs = [e.final_error["track_err_m"] for e in result.episodes if "track_err_m" in e.final_error]
+    out = {"rollout_track_err_m": float(np.mean(errs))} if errs else {}
+    if result.episodes:
+        out["rollout_track_lost"] = float(np.mean([e.cause == "track_lost" for e in result.episodes]))
+    return out

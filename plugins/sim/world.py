@@ -46,9 +46,12 @@ class SimWorld:
         self.fovy = float(cam["fovy"])
         self.T_world_cam = look_at(cam["pos"], cam["lookat"])
         self.spec = build_spec(task, self.T_world_cam, self.fovy, self.width, self.height, self.n_particles)
+        scene_bodies = {b.name for b in self.spec.bodies}
         if robot is not None:
             robot.attach(self.spec, np.asarray(T_world_base, dtype=float))
         self.model = self.spec.compile()
+        self._robot_bodies = np.array([i for i in range(self.model.nbody) if self.model.body(i).name not in scene_bodies],
+                                      dtype=np.int64)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._bid = {r: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r) for r in ("grasp", "target")}
@@ -177,12 +180,14 @@ class SimWorld:
         return StereoPair(left=left, right=right, baseline=float(baseline))
 
     def segmentation(self, effects: dict | None = None) -> dict[str, np.ndarray]:
-        """Visible pixels of each object: {"grasp": H x W bool, "target": H x W bool}."""
+        """Visible pixels of each object and of the robot: {"grasp", "target", "robot"}, H x W bool."""
         seg = self._render(rgb=False, seg=True, effects=effects)["seg"]
         objid, objtype = seg[..., 0], seg[..., 1]
         is_geom = objtype == int(mujoco.mjtObj.mjOBJ_GEOM)
         body = np.where(is_geom, self.model.geom_bodyid[np.clip(objid, 0, None)], -1)
-        return {role: body == bid for role, bid in self._bid.items()}
+        out = {role: body == bid for role, bid in self._bid.items()}
+        out["robot"] = np.isin(body, self._robot_bodies)
+        return out
 
     def close(self) -> None:
         r, self._renderer = self._renderer, None

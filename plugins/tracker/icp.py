@@ -128,13 +128,15 @@ class ObjectTracker:
         self.lost_frames = 0
 
     # -- one frame -----------------------------------------------------------------------------------
-    def update(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray | None, float, bool]:
-        """(T_cam_obj, confidence, valid) on this frame. An invalid frame returns the last good pose."""
+    def update(self, depth: np.ndarray, mask: np.ndarray, guess: np.ndarray | None = None
+               ) -> tuple[np.ndarray | None, float, bool]:
+        """(T_cam_obj, confidence, valid) on this frame; ``guess`` is a pose the caller expects (a robot
+        knows where its hand took the object), tried first. An invalid frame returns the last good pose."""
         obs = self.observe(depth, mask)
         if obs is None:
             self.lost_frames += 1
             return self.T, 0.0, False
-        fit = self.follow(obs, mask) if self.T is not None else None
+        fit = self.follow(obs, mask, guess) if self.T is not None else None
         retry = self.lost_frames % self.o.retry_every == 0  # a global search is dear: not on every lost frame
         if (fit is None or fit.confidence < self.o.min_confidence) and retry:
             again = self.register(obs, mask, extra=None if self.T is None else [self.T],
@@ -213,9 +215,13 @@ class ObjectTracker:
             self._tree = cKDTree(self.model.points)
         return self._tree
 
-    def follow(self, obs, mask: np.ndarray) -> Fit:
-        """ICP from the pose a constant velocity predicts, and from the last pose; the better fit."""
-        starts = [self.T] if self.T_before is None else [self.T @ se3.inv(self.T_before) @ self.T, self.T]
+    def follow(self, obs, mask: np.ndarray, guess: np.ndarray | None = None) -> Fit:
+        """ICP from the caller's guess, else from the pose a constant velocity predicts and from the last
+        pose; the better fit."""
+        if guess is not None:
+            starts = [guess]
+        else:
+            starts = [self.T] if self.T_before is None else [self.T @ se3.inv(self.T_before) @ self.T, self.T]
         fits = []
         for T in starts:
             for dist in (self.o.track_dist, self.o.track_dist / 3, self.o.inlier * 2):

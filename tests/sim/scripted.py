@@ -35,7 +35,8 @@ def antipodal(**overrides) -> GraspPlugin:
 
 
 def evaluator(**overrides):
-    return registry.load("evaluator", "sim", **{**conf.options("evaluator", "sim"), **overrides})
+    """evaluator=sim; observing the simulator's poses unless told (``observe="camera"``)."""
+    return registry.load("evaluator", "sim", **{**conf.options("evaluator", "sim"), "observe": "sim", **overrides})
 
 
 def place_task() -> dict:

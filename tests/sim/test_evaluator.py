@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from plugins.evaluator.sim import episode_seed
+from plugins.segmenter.color import ColorSegmenter
 from plugins.sim.scenes import sample_scenes
 from plugins.sim.task import goal_pose, target_pose
 from registry import se3
@@ -98,3 +99,37 @@ def test_noise_follows_the_reset_seed_alone():
     assert np.array_equal(first(5), first(5, warmup=3))
     assert not np.allclose(first(5), first(6))
     assert np.allclose(KeyframePolicy(task).predict(goal_pose(task))[0], goal_pose(task))
+
+
+def test_gantry_places_the_mug_seeing_it_through_the_camera(place, grasp):
+    """The same episode observed as a robot would: the camera rendered each step, the colour segmenter
+    and the ICP tracker (the gripper occludes the mug for real); it still succeeds, and the tracked
+    position stays within a centimetre of the truth."""
+    from plugins.tracker.icp import IcpTracker
+
+    task, meshes, prompts = place
+    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
+                                               episodes=1, seed=0, record_video=False,
+                                               segmenter=ColorSegmenter(), tracker=IcpTracker())
+    (ep,) = res.episodes
+    assert ep.success, ep
+    assert ep.final_error["track_err_m"] < 0.01, ep.final_error
+
+
+class Blind(ColorSegmenter):
+    """Sees the target but never the mug."""
+
+    def segment(self, video, prompts):
+        masks = super().segment(video, prompts)
+        masks.index[masks.index == 1] = 0
+        return masks
+
+
+def test_an_unseen_object_is_a_lost_track(place, grasp):
+    from plugins.tracker.icp import IcpTracker
+
+    task, meshes, prompts = place
+    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
+                                               episodes=1, seed=0, record_video=False, segmenter=Blind(),
+                                               tracker=IcpTracker())
+    assert res.episodes[0].cause == "track_lost"
