@@ -10,7 +10,7 @@ defaults:
   - depth: sim
   - segmenter: color
   - mesh: sim
-  - tracker: icp
+  - tracker: sim
   - filter: trajectory
   - policy: spot
   - grasp: antipodal
