@@ -80,7 +80,8 @@ def test_video_failures_labelled(capture, task):
 
 
 def test_depth_is_affine_in_inverse_depth(video):
-    dv = SimDepth(noise=0.01, seed=3, truth_every=1).estimate(video)
+    """Without the model errors (bias, jitter, edges) the relative disparity is affine in 1 / depth."""
+    dv = SimDepth(noise=0.01, bias=0.0, jitter=0.0, edge_px=0, seed=3, truth_every=1).estimate(video)
     assert dv.kind == "relative_disparity" and dv.depth.shape == video.frames.shape[:3]
     metric = dv.truth["depth"]
     for k in (0, 40, 80):
@@ -172,3 +173,16 @@ def test_segmenter_and_tracker(video, task, capture):
     noisy = SimTracker().track(video, None, masks, {}, capture.camera)
     dt = np.linalg.norm(noisy.poses[labels[0]][:, :3, 3] - track.poses[labels[0]][:, :3, 3], axis=1)
     assert 0 < dt.mean() < 0.006
+
+
+def test_calibration_undoes_a_monocular_models_errors(video, capture):
+    """On the default depth errors (smooth bias, per-frame jitter, smeared edges) the robust calibration
+    (smooth scale map, trimmed fit, per-frame alignment) halves the seed's plain eq. 3.1's AbsRel."""
+    from flows import steps
+    from plugins.sim.metrics import depth_quality
+
+    dv = SimDepth().estimate(video)
+    ref = capture.scenes[video.scene].depth
+    plain = depth_quality(steps.calibrate(dv, ref, grid=0, trim=0.0)[0], {})["depth_absrel"]
+    robust = depth_quality(steps.calibrate(dv, ref)[0], {})["depth_absrel"]
+    assert robust < 0.6 * plain and robust < 0.015, (plain, robust)

@@ -12,11 +12,28 @@ def test_calibration_recovers_scale_and_shift_in_disparity():
     depth[:, :5] = 0  # invalid rows
     s_true, b_true = 2.5, 0.3
     rel = np.where(depth > 0, (1 / np.maximum(depth, 1e-6) - b_true) / s_true, 0).astype(np.float32)
-    out, fit = steps.calibrate(DepthVideo(rel, "relative_disparity"), depth[0])
+    out, fit = steps.calibrate(DepthVideo(rel, "relative_disparity"), depth[0], grid=0, trim=0.0)  # eq. 3.1
     assert fit["scale"] == pytest.approx(s_true, rel=1e-4)
     assert fit["shift"] == pytest.approx(b_true, abs=1e-4)
     assert np.allclose(out.depth, depth, atol=1e-4)
     assert (out.depth[:, :5] == 0).all()
+
+
+def test_calibration_follows_per_frame_drift_and_a_smooth_bias():
+    """A still scene whose relative disparity drifts in scale and shift from frame to frame, under a smooth
+    spatial bias: every frame comes back metric (the plain fit of frame 0 alone would be off on the others)."""
+    rng = np.random.default_rng(1)
+    H, W = 60, 80
+    v, u = np.mgrid[0:H, 0:W]
+    base = (0.8 + 0.4 * v / H + 0.05 * rng.standard_normal((H, W))).astype(np.float32)
+    depth = np.repeat(base[None], 4, axis=0)
+    field = 1.0 + 0.02 * np.cos(2 * np.pi * u / W)
+    rel = np.stack([(a / depth[k] + c) * field for k, (a, c) in enumerate([(1.0, 0.2), (1.03, 0.19),
+                                                                           (0.97, 0.22), (1.05, 0.18)])])
+    robust, _ = steps.calibrate(DepthVideo(rel.astype(np.float32), "relative_disparity"), depth[0])
+    plain, _ = steps.calibrate(DepthVideo(rel.astype(np.float32), "relative_disparity"), depth[0], grid=0, trim=0.0)
+    err = lambda out: np.abs(out.depth[1:] - depth[1:]).mean() / depth.mean()  # noqa: E731
+    assert err(robust) < 0.004 and err(plain) > 3 * err(robust), (err(robust), err(plain))
 
 
 def test_calibration_rejects_empty_reference():
