@@ -1,0 +1,100 @@
+"""The model side of tracker=icp: one object's mesh as ICP points with normals, its silhouette at a
+pose, and the helpers registration needs (back-projection, a deterministic voxel filter, the
+orientation grid)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from plugins.common.o3d import open3d
+from registry import se3
+from registry.artifacts import Mesh
+
+
+def backproject(depth: np.ndarray, mask: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """N x 3 camera-frame points of the pixels in ``mask`` with valid depth."""
+    v, u = np.nonzero(mask & (depth > 0))
+    z = depth[v, u].astype(np.float64)
+    return np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+
+
+def voxel_filter(pts: np.ndarray, voxel: float) -> np.ndarray:
+    """One point (the first, in pixel order) per occupied voxel: deterministic, unlike a hash-map filter
+    run in parallel."""
+    _, first = np.unique(np.floor(pts / voxel).astype(np.int64), axis=0, return_index=True)
+    return pts[np.sort(first)]
+
+
+def orientation_hypotheses(spins: int = 3) -> np.ndarray:
+    """Rotations covering SO(3) coarsely: the cube's 24, each turned about its own z in ``spins`` steps."""
+    cube = Rotation.create_group("O").as_matrix()
+    turns = Rotation.from_euler("z", (np.arange(spins) * (90.0 / spins))[:, None], degrees=True).as_matrix()
+    return np.einsum("aij,bjk->abik", cube, turns).reshape(-1, 3, 3)
+
+
+@dataclass
+class Fit:
+    T_cam_obj: np.ndarray
+    fitness: float  # share of observed points within ``inlier`` of the model
+    coverage: float  # share of mask pixels inside the model's silhouette
+    iou: float  # silhouette vs mask
+    free_space: float  # share of visible model points in front of the observed surface (a violation)
+
+    @property
+    def confidence(self) -> float:
+        return self.fitness * self.coverage
+
+    @property
+    def score(self) -> float:
+        return self.fitness * self.iou * (1.0 - self.free_space)
+
+
+class Model:
+    """One object's mesh, ready for ICP (points with normals), silhouettes and ADD."""
+
+    def __init__(self, mesh: Mesh, n_points: int, max_faces: int = 600, seed: int = 0):
+        o3d = open3d()
+        import trimesh
+
+        tm = mesh.to_trimesh()
+        pts, faces = trimesh.sample.sample_surface(tm, n_points, seed=seed)
+        self.points = np.asarray(pts, dtype=np.float64)
+        self.normals = np.asarray(tm.face_normals[faces], dtype=np.float64)
+        self.cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points))
+        self.cloud.normals = o3d.utility.Vector3dVector(self.normals)
+        self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        self.outline = coarse(tm, max_faces)  # (vertices, faces) for silhouettes
+        self.centre = 0.5 * (self.vertices.min(0) + self.vertices.max(0))
+        self.radius = float(np.linalg.norm(self.vertices - self.centre, axis=1).max())
+        self.reference = mesh.T_cam_mesh  # where the capture saw it (None: unknown)
+
+    def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """The mesh's projected silhouette (H x W bool) at a pose."""
+        verts, faces = self.outline
+        v = se3.apply(T_cam_obj, verts)
+        img = np.zeros(shape, dtype=np.uint8)
+        z = v[:, 2]
+        if (z <= 1e-3).any():
+            return img.astype(bool)
+        uv = np.column_stack([K[0, 0] * v[:, 0] / z + K[0, 2], K[1, 1] * v[:, 1] / z + K[1, 2]])
+        tri = uv[faces]
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        front = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 0  # a closed mesh's front faces cover it
+        # one triangle at a time: fillPoly over many would cancel where they overlap (even-odd rule)
+        for t in np.round(tri[front] * 4).astype(np.int32):  # 2 bits of sub-pixel precision
+            cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=2)
+        return img.astype(bool)
+
+
+def coarse(tm, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh with at most ``max_faces`` faces (quadric decimation), for silhouettes."""
+    if len(tm.faces) <= max_faces:
+        return np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces, dtype=np.int64)
+    o3d = open3d()
+
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(tm.vertices), o3d.utility.Vector3iVector(tm.faces))
+    m = m.simplify_quadric_decimation(max_faces)
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
