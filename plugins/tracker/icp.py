@@ -179,11 +179,10 @@ class ObjectTracker:
         return min(same, key=lambda f: Rotation.from_matrix(ref.T @ f.T_cam_obj[:3, :3]).magnitude())
 
     def adds(self, Ta: np.ndarray, Tb: np.ndarray) -> float:
-        """Mean distance from each model point at pose a to the nearest model point at pose b."""
-        from scipy.spatial import cKDTree
-
+        """Mean distance from each model point at pose a to the nearest model point at pose b (in b's
+        object frame, so the model's own KD-tree serves every pair)."""
         query = self.model.points[:: max(1, len(self.model.points) // 300)]
-        return float(cKDTree(se3.apply(Tb, self.model.points)).query(se3.apply(Ta, query))[0].mean())
+        return float(self.tree.query(se3.apply(se3.inv(Tb) @ Ta, query))[0].mean())
 
     def polish(self, obs, mask, depth, fits: list[Fit]) -> list[Fit]:
         """The best few fits again from small turns about them (ICP's basin is narrower than the grid)."""
