@@ -19,6 +19,7 @@ defaults:
 
 state_dir: ${oc.env:MARIONETTE_HOME,.marionette}   # cache and artifacts; a fresh directory is a cold start
 workers: 2                     # nodes run at once (threads of Prefect's task runner)
+check_truth: false             # true: any plugin but the sim stand-ins that reads a truth field fails the run
 interpolation_factor: 2        # 16 -> 32 fps
 calibrate:
   max_depth: 5.0               # metres; farther calibrated depth is treated as invalid

@@ -13,9 +13,10 @@ from flows import steps
 from flows.dag import Node, Settings, kinds
 from flows.preflight import CONF
 from registry.options import ConfigError, InputError, check, parse, plain
+from registry.sealed import TruthRead
 
 # what a run reports as one line with exit code 2 (anything else is a bug, and keeps its traceback)
-RUN_ERRORS = (InputError, registry.UnknownPlugin, registry.CodeHashError, FileNotFoundError)
+RUN_ERRORS = (InputError, registry.UnknownPlugin, registry.CodeHashError, FileNotFoundError, TruthRead)
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,7 @@ class RunConfig:
     state_dir: str = ".marionette"  # cache and artifacts; a fresh directory is a cold start
     workers: int = 2  # nodes run at once (threads of Prefect's task runner)
     interpolation_factor: int = 2  # 16 -> 32 fps
+    check_truth: bool = False  # any plugin but the sim stand-ins that reads a truth field fails the run
 
     def __post_init__(self):
         check(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
@@ -38,7 +40,7 @@ def before_work(cfg: DictConfig, dag: list[Node], settings: Settings) -> dict:
 
     for kind in kinds(dag):
         registry.check(kind, str(cfg[kind].name))
-    parse(RunConfig, {k: plain(cfg[k]) for k in ("state_dir", "workers", "interpolation_factor")}, "train")
+    parse(RunConfig, {k: plain(cfg[k]) for k in ("state_dir", "workers", "interpolation_factor", "check_truth")}, "train")
     for section, schema in STEP_CONFIGS.items():
         parse(schema, plain(cfg[section]), section)
     for kind in kinds(dag):

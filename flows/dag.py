@@ -23,6 +23,7 @@ from typing import Any, Callable
 import registry
 from flows.cache import ArtifactStore, NodeLog, NodeRecord, node_key, node_task
 from registry.options import plain
+from registry.sealed import MAY_READ, SealedPlugin
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,10 @@ class Settings:
     def plugin(self, kind: str):
         with self._lock:
             if kind not in self._plugins:
-                self._plugins[kind] = registry.load(kind, self.name(kind), **self.raw_options(kind))
+                p = registry.load(kind, self.name(kind), **self.raw_options(kind))
+                if self.cfg.get("check_truth") and MAY_READ.get(kind) != self.name(kind):
+                    p = SealedPlugin(p, f"{kind}={self.name(kind)}")
+                self._plugins[kind] = p
             return self._plugins[kind]
 
     def step_config(self, section: str) -> dict:

@@ -82,8 +82,9 @@ def make_demos(config, tracker: list[PoseTrack], prompter: Prompts) -> list[Demo
             for i, t in enumerate(tracker)]
 
 
-def judge_demos(filter, demos: list[Demo], tracker: list[PoseTrack], prompter: Prompts, task) -> FilterVerdict:
-    return filter.judge(demos, tracker, prompter, task)
+def judge_demos(filter, demos: list[Demo], tracker: list[PoseTrack], prompter: Prompts, task,
+                mesh: dict[str, Mesh]) -> FilterVerdict:
+    return filter.judge(demos, tracker, prompter, task, mesh)
 
 
 def train_policy(policy, demos: list[Demo], filter: FilterVerdict, out_path: str) -> dict:
@@ -112,7 +113,7 @@ DAG = [
     Node("tracker", track_objects, kind="tracker",
          inputs=("interpolator", "calibrate", "segmenter", "mesh", "capture"), per_scene=True),
     Node("demos", make_demos, config="keyframes", inputs=("tracker", "prompter")),
-    Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "prompter", "task")),
+    Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "prompter", "task", "mesh")),
     Node("trained", train_policy, kind="policy", inputs=("demos", "filter"), side_file=".pt"),
     Node("evaluate", evaluate_policy, kind="evaluator", uses=("robot", "grasp", "policy", "segmenter", "tracker"),
          inputs=("trained", "mesh", "prompter", "eval_task", "eval")),

@@ -129,8 +129,11 @@ class FilterPlugin(Plugin):
     kind = "filter"
 
     @abstractmethod
-    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict) -> FilterVerdict:
-        """Which demonstrations to keep (the seed rejects by hand; these plugins do it automatically)."""
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict,
+              meshes: dict[str, Mesh] | None) -> FilterVerdict:
+        """Which demonstrations to keep (the seed rejects by hand; these plugins do it automatically).
+        ``meshes`` (by object name) let a filter judge shape agreement, such as one object passing
+        through the other."""
 
 
 class PolicyPlugin(Plugin):

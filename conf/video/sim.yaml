@@ -2,6 +2,6 @@
 name: sim
 n_frames: 81
 fps: 16
-failure_rate: 0.15     # share of videos with an injected, labelled failure
+failure_rate: 0.2     # share of videos with an injected, labelled failure
 string_count: 4
 string_radius: 0.0015  # metres

@@ -1,7 +1,7 @@
 """filter=sim: the oracle: rejects exactly the demonstrations whose hidden record says the video failed."""
 from __future__ import annotations
 
-from registry.artifacts import Demo, FilterVerdict, PoseTrack, Prompts
+from registry.artifacts import Demo, FilterVerdict, Mesh, PoseTrack, Prompts
 from registry.contracts import FilterPlugin
 from registry.options import NoOptions
 
@@ -10,7 +10,8 @@ class SimFilter(FilterPlugin):
     version = "1"
     Options = NoOptions
 
-    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict) -> FilterVerdict:
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict,
+              meshes: dict[str, Mesh] | None) -> FilterVerdict:
         reasons = []
         for d in demos:
             if d.truth is None:

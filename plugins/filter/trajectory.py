@@ -2,17 +2,20 @@
 
 The seed rejects by hand and names automatic filtering from trajectories as future work; these are the
 checks a person makes when looking at the tracks: the object jumps (teleports or the tracker lost it), the
-target moves (it must stay still), the track is mostly invalid, or the final pose disagrees with where
-the other demonstrations end (stopped short, or the wrong final pose).
+target moves (it must stay still; so does everything when the camera moves), the track is mostly invalid
+or is lost at the end (the object no longer looks like its mesh: it morphed), the two meshes overlap on
+the way more than where the demonstrations end (it passed through), or the final pose disagrees with where the other
+demonstrations end (stopped short, or the wrong final pose).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from registry import se3
-from registry.artifacts import Demo, FilterVerdict, PoseTrack, Prompts
+from registry.artifacts import Demo, FilterVerdict, Mesh, PoseTrack, Prompts
 from registry.contracts import FilterPlugin
 from registry.options import check
 
@@ -47,8 +50,39 @@ def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float
     return reasons
 
 
+class Inside:
+    """How deep points are inside a mesh (0 outside): a Euclidean distance transform of the mesh's filled
+    voxels (trimesh), looked up at the nearest voxel."""
+
+    def __init__(self, mesh: Mesh, pitch: float = 0.004):
+        vox = mesh.to_trimesh().voxelized(pitch).fill()
+        self.depth = ndimage.distance_transform_edt(vox.matrix) * pitch
+        self.T_vox_mesh = np.linalg.inv(vox.transform)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        ijk = np.round(se3.apply(self.T_vox_mesh, points)).astype(int)
+        ok = np.all((ijk >= 0) & (ijk < self.depth.shape), axis=1)
+        out = np.zeros(len(points))
+        out[ok] = self.depth[tuple(ijk[ok].T)]
+        return out
+
+
+def overlap(grasp: Mesh, target: Mesh, T_cam_grasp: np.ndarray, T_cam_target: np.ndarray,
+            n: int = 400, every: int = 2) -> np.ndarray:
+    """Per frame (every ``every``-th), the share of either mesh's points inside the other's solid (the
+    larger of the two; thin parts such as a bowl's wall or a rack's pole show as the other's share)."""
+    rng = np.random.default_rng(0)
+    pg, pt = (m.to_trimesh().sample(n, seed=rng) for m in (grasp, target))
+    in_t, in_g = Inside(target), Inside(grasp)
+    out = []
+    for Tg, Tt in zip(T_cam_grasp[::every], T_cam_target[::every]):
+        T_t_g = se3.inv(Tt) @ Tg
+        out.append(max((in_t(se3.apply(T_t_g, pg)) > 0).mean(), (in_g(se3.apply(se3.inv(T_t_g), pt)) > 0).mean()))
+    return np.array(out)
+
+
 class TrajectoryFilter(FilterPlugin):
-    version = "2"
+    version = "3"
 
     @dataclass(frozen=True)
     class Options:
@@ -56,29 +90,57 @@ class TrajectoryFilter(FilterPlugin):
         max_step_deg: float = 20.0
         target_still_m: float = 0.02
         min_valid: float = 0.9  # share of frames the tracker must have
+        min_valid_end: float = 0.5  # ... and of the last fifth (a morphed object is lost and stays lost)
         final_tol_m: float = 0.03  # from the consensus final pose
         final_tol_deg: float = 20.0
+        pass_through: float = 0.05  # share of points inside the other object ...
+        pass_through_away_m: float = 0.05  # ... while this far from the demo's own end (there they may)
 
         def __post_init__(self):
-            for k in ("max_step_m", "max_step_deg", "target_still_m", "final_tol_m", "final_tol_deg"):
+            for k in ("max_step_m", "max_step_deg", "target_still_m", "final_tol_m", "final_tol_deg",
+                      "pass_through", "pass_through_away_m"):
                 check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
-            check(0.0 <= self.min_valid <= 1.0, "min_valid", f"must be in [0, 1], got {self.min_valid}")
+            for k in ("min_valid", "min_valid_end"):
+                check(0.0 <= getattr(self, k) <= 1.0, k, f"must be in [0, 1], got {getattr(self, k)}")
 
-    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict) -> FilterVerdict:
-        reasons = []
-        for demo, track in zip(demos, tracks):
-            reasons.append(self._single(demo, track, prompts.target))
+    def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict,
+              meshes: dict[str, Mesh] | None) -> FilterVerdict:
+        reasons = [self._single(demo, track, prompts.target) for demo, track in zip(demos, tracks)]
         finals = np.stack([d.T_target_grasp[-1] for d in demos])
         for i, r in enumerate(final_pose_outliers(finals, self.opts.final_tol_m, self.opts.final_tol_deg)):
             if not reasons[i] and r:
                 reasons[i] = r
+        if meshes and prompts.grasp in meshes and prompts.target in meshes:
+            for i, r in enumerate(self._pass_through(tracks, meshes[prompts.grasp], meshes[prompts.target],
+                                                     prompts.grasp, prompts.target)):
+                if not reasons[i] and r:
+                    reasons[i] = r
         return FilterVerdict(keep=[not r for r in reasons], reasons=reasons)
+
+    def _pass_through(self, tracks: list[PoseTrack], grasp: Mesh, target: Mesh, gname: str,
+                      tname: str) -> list[str]:
+        """The grasped object may end inside the target's (reconstructed, perhaps filled) mesh, as a mug
+        in a machine or a bowl in a bowl; away from that end the two may not overlap."""
+        out = []
+        for t in tracks:
+            Tg, Tt = t.poses[gname][::2], t.poses[tname][::2]
+            lap = overlap(grasp, target, Tg, Tt, every=1)
+            rel = np.einsum("tij,tjk->tik", np.linalg.inv(Tt), Tg)
+            away = np.linalg.norm(rel[:, :3, 3] - rel[-1, :3, 3], axis=1) > self.opts.pass_through_away_m
+            ok = away & (t.valid[gname] & t.valid[tname])[::2]
+            worst = lap[ok].max() if ok.any() else 0.0
+            out.append(f"overlaps the target by {worst:.0%} of its points on the way" if worst > self.opts.pass_through
+                       else "")
+        return out
 
     def _single(self, demo: Demo, track: PoseTrack, target_name: str) -> str:
         names = list(track.poses)
         valid = np.mean([track.valid[n].mean() for n in names])
         if valid < self.opts.min_valid:
             return f"tracking valid in only {valid:.0%} of frames"
+        tail = min(track.valid[n][-max(len(track.valid[n]) // 5, 1):].mean() for n in names)
+        if tail < self.opts.min_valid_end:
+            return f"tracking valid in only {tail:.0%} of the last fifth (the object changed?)"
         dt, dr = step_sizes(demo.T_target_grasp)
         if dt.max() > self.opts.max_step_m:
             return f"object jumps {dt.max() * 100:.1f} cm in one frame"

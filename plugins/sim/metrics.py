@@ -58,15 +58,20 @@ def track_quality(track: PoseTrack, inputs: dict) -> dict:
     truth = track.truth or {}
     if "poses" not in truth or "T_world_cam" not in truth:
         return {}
+    from plugins.sim.puppet import morph_effects
+    from plugins.sim.replay import camera_track
+
     times = np.arange(len(next(iter(track.poses.values())))) / track.fps
-    T_cam_world = se3.inv(np.asarray(truth["T_world_cam"]))
+    src = np.clip(np.round(times * float(truth.get("fps", track.fps))).astype(int), 0, len(truth["times"]) - 1)
+    cams = camera_track(truth, [morph_effects(truth.get("failure_info"), int(k)) for k in src])
+    T_cam_world = np.stack([se3.inv(T) for T in cams])
     meshes = inputs.get("mesh") or {}
     names = list(track.poses)
     errs = {"track_err_m": [], "track_err_deg": [], "track_add_m": [], "track_adds_m": []}
     for index, role in enumerate(("grasp", "target")):
         if role not in truth["poses"] or index >= len(names):
             continue
-        gt = T_cam_world[None] @ se3.resample(np.asarray(truth["poses"][role]), np.asarray(truth["times"]), times)
+        gt = T_cam_world @ se3.resample(np.asarray(truth["poses"][role]), np.asarray(truth["times"]), times)
         mesh = meshes.get(names[index])
         offset = mesh_offset(mesh) if mesh is not None else None
         if offset is not None:  # the track is of the mesh's frame: compare with the true pose of that frame
@@ -108,6 +113,10 @@ def filter_quality(verdict: FilterVerdict, inputs: dict) -> dict:
         out["filter_precision"] = tp / sum(rejected)
     if any(failed):
         out["filter_recall"] = tp / sum(failed)
+    kinds = [(d.truth or {}).get("failure", "") for d in demos]
+    for kind in sorted(set(kinds) - {""}):  # which failure kinds get through
+        hit = [r for k, r in zip(kinds, rejected) if k == kind]
+        out[f"filter_recall_{kind}"] = sum(hit) / len(hit)
     return out
 
 

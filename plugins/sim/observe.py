@@ -20,6 +20,7 @@ import numpy as np
 from plugins.sim.replay import mesh_offset
 from registry import se3
 from registry.artifacts import Mesh, Prompts, Video
+from registry.sealed import TruthRead
 
 
 class TrackLost(Exception):
@@ -47,7 +48,10 @@ class CameraObserver(TruthObserver):
 
     def __init__(self, world, meshes: dict[str, Mesh], prompts: Prompts, segmenter, tracker,
                  near_px: int = 40):
-        super().__init__(world, meshes, prompts)  # the offsets: for the track-error metric only
+        try:  # the offsets: for the track-error metric only, never for a decision
+            super().__init__(world, meshes, prompts)
+        except TruthRead:  # check_truth: sealed, so no metric
+            self.world, self.offset, self.errors = world, None, []
         self.segmenter, self.prompts, self.near_px = segmenter, prompts, near_px
         self.camera = world.camera
         self.names = {"grasp": prompts.grasp, "target": prompts.target}
@@ -71,8 +75,9 @@ class CameraObserver(TruthObserver):
         if not ok:
             raise TrackLost(f"{self.names[role]}: confidence {conf:.2f}")
         T_world = self.camera.T_world_cam @ T
-        truth = super().pose(role)
-        self.errors.append(float(np.linalg.norm(T_world[:3, 3] - truth[:3, 3])))
+        if self.offset is not None:
+            truth = super().pose(role)
+            self.errors.append(float(np.linalg.norm(T_world[:3, 3] - truth[:3, 3])))
         if role == "target":
             self.target = T_world
         return T_world

@@ -16,8 +16,9 @@ Timing of one video (``n_frames`` at ``fps``; 81 at 16 fps = 5 s)::
   front of a slot or a rail's end); ``tilt``: a rotation by ``angle_deg`` about one ``axis`` through
   ``pivot`` (both in the object frame), ending at the goal; ``via`` is the goal tilted back.
 
-Failures (``inject_failure``) are labelled in ``info``: jump, stops_short, wrong_final_pose,
-target_drift, morph.
+Failures (``inject_failure``) are labelled in ``info``: jump (a teleport), stops_short,
+wrong_final_pose, target_drift (the target moves), morph (the object changes colour or size on screen),
+pass_through (the path goes through the target's body) and camera_moves (the view pans and tilts).
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ from plugins.sim.primitives import COLORS, rgba
 from plugins.sim.task import goal_pose, load_task
 from registry import se3
 
-FAILURES = ("jump", "stops_short", "wrong_final_pose", "target_drift", "morph")
+FAILURES = ("jump", "stops_short", "wrong_final_pose", "target_drift", "morph", "pass_through", "camera_moves")
 
 
 def peak_clearance(task: dict) -> float:
@@ -214,14 +215,63 @@ def inject_failure(poses: dict[str, np.ndarray], kind: str, rng: np.random.Gener
         else:
             rec.update(scale=float(rng.choice([rng.uniform(0.55, 0.75), rng.uniform(1.3, 1.6)])))
         info["morph"] = rec
+    elif kind == "pass_through":
+        # mid-transport the object's centre is pulled into the target's (a bump that is 1 at the middle)
+        k = int(rng.integers(lo + (hi - lo) // 3, max(hi - (hi - lo) // 3, lo + 1)))
+        half = max((hi - lo) // 3, 2)
+        centre = se3.apply(tg[k], _target_body_point(task)[None])[0]
+        bump = np.clip(1.0 - np.abs(np.arange(n) - k) / half, 0.0, 1.0)
+        bump = bump * bump * (3 - 2 * bump)
+        g[:, :3, 3] += bump[:, None] * (centre - g[k, :3, 3])
+        info.update(frame=k, frames=[int(i) for i in np.nonzero(bump > 0.5)[0]])
+    elif kind == "camera_moves":
+        # the view pans: a turn of 4-8 degrees about a random axis and a 4-8 cm shift, eased in over the
+        # transport (a generated video whose camera does not stay put)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        d = rng.normal(size=3)
+        d *= rng.uniform(0.04, 0.08) / np.linalg.norm(d)
+        info["camera"] = {"start": lo, "end": hi, "rotvec": list(axis * np.deg2rad(rng.uniform(4, 8))),
+                          "shift": list(d)}
     else:
         raise ValueError(f"unknown failure '{kind}'; known: {', '.join(FAILURES)}")
     return {"grasp": g, "target": tg}, info
 
 
-def morph_effects(info: dict | None, frame: int) -> dict | None:
-    """Render-time effects for frame ``frame`` of a video whose failure record is ``info``."""
-    rec = (info or {}).get("morph")
-    if not rec or frame < rec["start"]:
+def _target_body_point(task: dict | None) -> np.ndarray:
+    """A point of the target's body (its frame) at half its height: the one nearest to the middle of its
+    bounding box (the middle itself may be empty: a bowl's hollow, a rack's L, a shelf's compartment)."""
+    if task is None:
+        return np.array([0.0, 0.0, 0.05])
+    m = objects.mesh(load_task(task, require_success=False)["target"])
+    pts = m.sample(4000, seed=0)
+    (x0, y0, z0), (x1, y1, z1) = m.bounds
+    band = pts[np.abs(pts[:, 2] - (z0 + z1) / 2) < 0.1 * (z1 - z0) + 1e-3]
+    band = band if len(band) else pts
+    c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2])
+    return np.asarray(band[np.argmin(np.linalg.norm(band - c, axis=1))], dtype=float)
+
+
+def camera_motion(info: dict | None, frame: int) -> np.ndarray | None:
+    """``T_cam0_cam``: where the camera of frame ``frame`` is, in the frame-0 camera's frame (None: still)."""
+    rec = (info or {}).get("camera")
+    if not rec:
         return None
-    return {"rgba": rec.get("rgba"), "scale": rec.get("scale")}
+    s = float(min_jerk(np.clip((frame - rec["start"]) / max(rec["end"] - rec["start"], 1), 0.0, 1.0)))
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(s * np.asarray(rec["rotvec"], dtype=float)).as_matrix()
+    T[:3, 3] = s * np.asarray(rec["shift"], dtype=float)
+    return T
+
+
+def morph_effects(info: dict | None, frame: int) -> dict | None:
+    """Render-time effects for frame ``frame`` of a video whose failure record is ``info``: the grasped
+    object's look ({"rgba", "scale"}) and the camera's motion ({"camera": T_cam0_cam})."""
+    out: dict = {}
+    rec = (info or {}).get("morph")
+    if rec and frame >= rec["start"]:
+        out.update(rgba=rec.get("rgba"), scale=rec.get("scale"))
+    cam = camera_motion(info, frame)
+    if cam is not None:
+        out["camera"] = cam
+    return out or None

@@ -68,6 +68,12 @@ def frame_states(video: Video) -> tuple[np.ndarray, np.ndarray, np.ndarray, list
     return times, g, tg, effects
 
 
+def camera_track(truth: dict, effects: list) -> np.ndarray:
+    """``T_world_cam`` at every frame (a failed video's camera may move: its effects say how)."""
+    T = np.asarray(truth["T_world_cam"], dtype=float)
+    return np.stack([T @ e["camera"] if e and e.get("camera") is not None else T for e in effects])
+
+
 def replay_world(video: Video) -> SimWorld:
     tr = require_truth(video, "sim replay")
     H, W = video.frames.shape[1:3]

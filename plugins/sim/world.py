@@ -56,6 +56,7 @@ class SimWorld:
         m = self.model
         self._bid = {r: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r) for r in ("grasp", "target")}
         self._cam_right_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "zed_right")
+        self._cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "zed")
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "grasp_free")
         self._qadr = int(m.jnt_qposadr[jid])
         self._vadr = int(m.jnt_dofadr[jid])
@@ -149,6 +150,20 @@ class SimWorld:
                 decorate: Callable | None = None, effects: dict | None = None) -> dict:
         def alter(scn):
             render.apply_effects(self.model, self.data, scn, self._bid["grasp"], effects)
+        moved = (effects or {}).get("camera")
+        if moved is not None:  # a failed video's camera motion: this render only
+            self._place_camera(self._cam_id, self.T_world_cam @ np.asarray(moved, dtype=float))
+        try:
+            return self._render_now(camera, rgb, depth, seg, decorate, alter if effects else None)
+        finally:
+            if moved is not None:
+                self._place_camera(self._cam_id, self.T_world_cam)
+
+    def _place_camera(self, cam_id: int, T_world_cv: np.ndarray) -> None:
+        self.model.cam_pos[cam_id], self.model.cam_quat[cam_id] = se3.T_to_mj(mj_camera_pose(T_world_cv))
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def _render_now(self, camera, rgb, depth, seg, decorate, alter) -> dict:
         with render.GL_LOCK:
             if self._renderer is None:
                 try:
@@ -157,7 +172,7 @@ class SimWorld:
                     render.release_gl()
                     raise
             return render.render_views(self._renderer, self.data, camera, rgb=rgb, depth=depth, seg=seg,
-                                       decorate=decorate, effects=alter if effects else None)
+                                       decorate=decorate, effects=alter)
 
     def render(self, decorate: Callable | None = None, effects: dict | None = None) -> RGBD:
         """RGB and metric z-depth (float32 metres, 0 where nothing / beyond ``MAX_DEPTH``) of ``zed``."""

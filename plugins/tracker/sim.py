@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from plugins.sim.replay import frame_states, mesh_offset, require_truth
+from plugins.sim.replay import camera_track, frame_states, mesh_offset, require_truth
 from registry import se3
 from registry.artifacts import Camera, DepthVideo, Masks, Mesh, PoseTrack, Video
 from registry.contracts import TrackerPlugin
@@ -16,7 +16,7 @@ from registry.options import check
 
 
 class SimTracker(TrackerPlugin):
-    version = "2"
+    version = "3"
 
     @dataclass(frozen=True)
     class Options:
@@ -33,15 +33,15 @@ class SimTracker(TrackerPlugin):
         tr = require_truth(video, "tracker=sim")
         o = self.opts
         noise_r = np.deg2rad(o.noise_r_deg)
-        T_world_cam = (camera.T_world_cam if camera is not None and camera.T_world_cam is not None
-                       else np.asarray(tr["T_world_cam"]))
-        T_cam_world = se3.inv(np.asarray(T_world_cam, dtype=float))
-        _, g, tg, _ = frame_states(video)
+        _, g, tg, effects = frame_states(video)
+        if camera is not None and camera.T_world_cam is not None:
+            tr = {**tr, "T_world_cam": camera.T_world_cam}
+        T_cam_world = np.stack([se3.inv(T) for T in camera_track(tr, effects)])  # the camera may move
         rng = np.random.default_rng(np.random.SeedSequence([o.seed, int(video.scene), int(tr.get("seed", 0))]))
         task = tr["task"]
         poses, valid = {}, {}
         for role, track in (("grasp", g), ("target", tg)):
-            P = T_cam_world[None] @ track
+            P = T_cam_world @ track
             n = len(P)
             # noise about the object's own origin: rotation left-composed, translation added
             Rn = Rotation.from_rotvec(rng.normal(scale=noise_r / np.sqrt(3), size=(n, 3))).as_matrix()

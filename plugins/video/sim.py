@@ -52,7 +52,7 @@ class SimVideo(VideoPlugin):
     class Options:
         n_frames: int = 81
         fps: float = 16.0
-        failure_rate: float = 0.15  # share of videos with an injected, labelled failure
+        failure_rate: float = 0.2  # share of videos with an injected, labelled failure
         string_count: int = 4
         string_radius: float = 0.0015  # metres
 

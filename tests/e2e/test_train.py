@@ -33,7 +33,7 @@ def _extra_plugin(root: Path) -> Path:
             class Options:
                 keep_first: bool = True
 
-            def judge(self, demos, tracks, prompts, task):
+            def judge(self, demos, tracks, prompts, task, meshes):
                 keep = [(i % 2 == 0) == self.opts.keep_first for i in range(len(demos))]
                 return FilterVerdict(keep, ["" if k else "every_other: odd scene" for k in keep])
     """))

@@ -34,7 +34,7 @@ class _Opts(FilterPlugin):
     class Options:
         keep: int = 3
 
-    def judge(self, demos, tracks, prompts, task):
+    def judge(self, demos, tracks, prompts, task, meshes):
         return None
 
 

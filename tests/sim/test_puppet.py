@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from plugins.sim import objects
-from plugins.sim.puppet import FAILURES, inject_failure, peak_clearance, puppet_path
+from plugins.sim.puppet import FAILURES, camera_motion, inject_failure, peak_clearance, puppet_path
 from plugins.sim.scenes import sample_scenes
-from plugins.sim.task import goal_pose, target_pose
+from plugins.sim.task import goal_pose, load_task, target_pose
 
 
 def paths(task, n_scenes=6, n_seeds=4):
@@ -100,5 +100,16 @@ def test_failure_injection(task, kind):
         assert "start" in rec and (rec.get("rgba") is not None or rec.get("scale") is not None)
         if rec.get("color"):
             assert rec["color"] != task["grasp"]["color"]
+    elif kind == "pass_through":  # mid-way the object's centre is on the target's body
+        k = info["frame"]
+        body = objects.mesh(load_task(task, require_success=False)["target"]).sample(4000, seed=0)
+        centre = np.linalg.inv(tg[k]) @ np.append(g[k, :3, 3], 1.0)
+        assert np.linalg.norm(body - centre[:3], axis=1).min() < 1e-6
+        assert np.allclose(g[-1], G) and np.allclose(g[0], P[0])
+    elif kind == "camera_moves":
+        assert np.allclose(g, P) and np.allclose(tg, poses["target"])
+        first, last = camera_motion(info, 0), camera_motion(info, len(P) - 1)
+        assert np.allclose(first, np.eye(4))
+        assert 0.04 - 1e-9 <= np.linalg.norm(last[:3, 3]) <= 0.08 + 1e-9
     with pytest.raises(ValueError):
         inject_failure(poses, "explode", np.random.default_rng(0))

@@ -77,7 +77,7 @@ def _track(n=60, drift=0.0):
 def test_trajectory_filter_rejects_jumps_drift_and_outlying_ends():
     demos = [_demo() for _ in range(5)] + [_demo(jump=True), _demo(final_x=0.1), _demo()]
     tracks = [_track() for _ in range(7)] + [_track(drift=0.05)]
-    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {})
+    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, None)
     assert v.keep == [True] * 5 + [False, False, False]
     assert "jumps" in v.reasons[5] and "consensus" in v.reasons[6] and "target moves" in v.reasons[7]
 
@@ -87,5 +87,5 @@ def test_trajectory_filter_finds_the_target_by_name_not_by_order():
     demos = [_demo() for _ in range(4)]
     tracks = [_track() for _ in range(3)] + [_track(drift=0.05)]
     tracks[3] = PoseTrack(32, {"t": tracks[3].poses["t"], "g": tracks[3].poses["g"]}, tracks[3].valid)
-    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {})
+    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, None)
     assert v.keep == [True, True, True, False] and "target moves" in v.reasons[3]

@@ -1,0 +1,62 @@
+"""filter=trajectory on the sim's failure kinds: what each failed video does is caught from the tracks and
+meshes alone, and the good videos are kept (the oracle tracker here; tests/perception covers the real
+one)."""
+import numpy as np
+import pytest
+
+from flows import steps
+from plugins.capture.sim import SimCapture
+from plugins.filter.trajectory import TrajectoryFilter
+from plugins.mesh.sim import SimMesh
+from plugins.tracker.sim import SimTracker
+from plugins.video.sim import SimVideo
+from registry.artifacts import PoseTrack, Prompts
+
+PROMPTS = Prompts(base="Place the mug under the coffee machine", extended="", grasp="purple mug",
+                  target="blue coffee machine")
+KINDS = ["", "", "", "pass_through", "camera_moves", "target_drift"]
+
+
+def _track(T, valid):
+    return PoseTrack(32, {"g": T.copy(), "t": np.tile(np.eye(4), (len(T), 1, 1))},
+                     {"g": valid, "t": np.ones(len(T), bool)})
+
+
+@pytest.fixture(scope="module")
+def judged(task):
+    cap = SimCapture(n_scenes=3).capture(task)
+    meshes = {n: SimMesh().reconstruct(cap, None, n) for n in (PROMPTS.grasp, PROMPTS.target)}
+    tracks, demos = [], []
+    for i, kind in enumerate(KINDS):
+        video = SimVideo().generate(cap, i % 3, PROMPTS, task, seed=i, failure=kind)
+        tracks.append(SimTracker().track(video, None, None, meshes, cap.camera))
+        demos.append(steps.make_demo(i % 3, tracks[-1], PROMPTS.grasp, PROMPTS.target, {}))
+    # 16 fps without interpolation: a frame's step is twice the filter's 32 fps bound
+    return TrajectoryFilter(max_step_m=0.12).judge(demos, tracks, PROMPTS, task, meshes)
+
+
+def test_good_videos_are_kept(judged):
+    assert judged.keep[:3] == [True, True, True], judged.reasons
+
+
+def test_passing_through_the_target_is_caught_from_the_meshes(judged):
+    assert not judged.keep[3] and "overlaps the target" in judged.reasons[3]
+
+
+def test_a_moving_camera_moves_the_target_in_the_image(judged):
+    assert not judged.keep[4] and "target moves" in judged.reasons[4]
+    assert not judged.keep[5] and "target moves" in judged.reasons[5]
+
+
+def test_a_track_lost_at_the_end_is_rejected():
+    """A morphed object no longer matches its mesh: the tracker loses it for the rest of the video."""
+    n = 100
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, 0, 3] = np.linspace(0.3, 0.0, n)
+    valid = np.ones(n, bool)
+    valid[-15:] = False  # 85% valid overall: the whole-video bound alone lets it through
+    tracks = [_track(T, np.ones(n, bool)) for _ in range(3)] + [_track(T, valid)]
+    demos = [steps.make_demo(0, t, "g", "t", {}) for t in tracks]
+    v = TrajectoryFilter(min_valid=0.8).judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, None)
+    assert v.keep == [True, True, True, False] and "last fifth" in v.reasons[3]
+
