@@ -25,7 +25,7 @@ from registry.options import check
 
 
 class SimDepth(DepthPlugin):
-    version = "2"
+    version = "3"
 
     @dataclass(frozen=True)
     class Options:
@@ -96,5 +96,8 @@ def smear_edges(disp: np.ndarray, depth: np.ndarray, px: int) -> np.ndarray:
     jump[:, 1:] |= np.abs(np.diff(depth, axis=1)) > 0.02
     jump[1:, :] |= np.abs(np.diff(depth, axis=0)) > 0.02
     near = cv2.dilate(jump.astype(np.uint8), np.ones((2 * px + 1,) * 2, np.uint8)) > 0
-    blurred = cv2.blur(disp, (2 * px + 1, 2 * px + 1))
+    # averaged over the valid neighbours only: the void beyond the table (no depth) is not a value
+    valid = (depth > 0).astype(np.float32)
+    k = (2 * px + 1, 2 * px + 1)
+    blurred = cv2.blur(disp * valid, k) / np.maximum(cv2.blur(valid, k), 1e-6)
     return np.where(near & (depth > 0), blurred, disp)

@@ -22,7 +22,14 @@ def depth_quality(depth: DepthVideo, inputs: dict) -> dict:
     valid = (truth > 0) & (est > 0)
     if not valid.any():
         return {}
-    return {"depth_absrel": float((np.abs(est[valid] - truth[valid]) / truth[valid]).mean())}
+    rel = np.abs(est - truth) / np.where(truth > 0, truth, 1.0)
+    out = {"depth_absrel": float(rel[valid].mean())}
+    # where the scene changed since frame 0 (the moving object, what it uncovers): what the tracker
+    # needs, and where a fit to the first frame extrapolates; the static table dominates the whole frame
+    moved = valid & (np.abs(truth - truth[:1]) > 0.01)
+    if moved.any():
+        out["depth_absrel_moving"] = float(rel[moved].mean())
+    return out
 
 
 def mask_quality(masks: Masks, inputs: dict) -> dict:

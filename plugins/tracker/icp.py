@@ -47,11 +47,16 @@ class ObjectTracker:
                ) -> tuple[np.ndarray | None, float, bool]:
         """(T_cam_obj, confidence, valid) on this frame; ``guess`` is a pose the caller expects (a robot
         knows where its hand took the object), tried first. An invalid frame returns the last good pose."""
+        if self.T is None:  # never registered yet: a global search, but not on every frame
+            if self.lost_frames % self.o.retry_every == 0:
+                return self.first(depth, mask)
+            self.lost_frames += 1
+            return None, 0.0, False
         obs = self.observe(depth, mask)
         if obs is None:
             self.lost_frames += 1
             return self.T, 0.0, False
-        fit = self.follow(obs, mask, guess) if self.T is not None else None
+        fit = self.follow(obs, mask, guess)
         retry = self.lost_frames % self.o.retry_every == 0  # a global search is dear: not on every lost frame
         if (fit is None or fit.confidence < self.o.min_confidence) and retry:
             again = self.register(obs, mask, extra=None if self.T is None else [self.T],
@@ -214,13 +219,14 @@ class ObjectTracker:
         obs = self.observe(depth, mask)
         fit = None if obs is None else self.register(obs, mask, depth=depth)
         if fit is None or fit.confidence < self.o.min_confidence:
+            self.lost_frames += 1
             return None, 0.0 if fit is None else fit.confidence, False
-        self.T = fit.T_cam_obj
+        self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True
 
 
 class IcpTracker(TrackerPlugin):
-    version = "1"
+    version = "2"
 
     @dataclass(frozen=True)
     class Options:
@@ -269,8 +275,7 @@ class IcpTracker(TrackerPlugin):
             c = np.zeros(n)
             for t in range(n):
                 mask = masks.of(name)[t]
-                T, c[t], ok[t] = (tracker.first(depth.depth[t], mask) if tracker.T is None
-                                  else tracker.update(depth.depth[t], mask))
+                T, c[t], ok[t] = tracker.update(depth.depth[t], mask)
                 if T is not None:
                     P[t] = T
             _fill_before_first(P, ok)
