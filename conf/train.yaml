@@ -15,6 +15,7 @@ defaults:
   - policy: spot
   - grasp: antipodal
   - evaluator: sim
+  - oracle: none                # an ablation preset: one real stage swapped for its oracle (conf/oracle)
   - _self_
 
 state_dir: ${oc.env:MARIONETTE_HOME,.marionette}   # cache and artifacts; a fresh directory is a cold start

@@ -55,7 +55,12 @@ def mask_quality(masks: Masks, inputs: dict) -> dict:
         ok = union > 0
         if ok.any():
             ious.append(float((inter[ok] / union[ok]).mean()))
-    return {"mask_iou": float(np.mean(ious))} if ious else {}
+    if not ious:
+        return {}
+    out = {"mask_iou": float(np.mean(ious))}
+    if video.truth.get("hand"):  # the condition apart: a skin-coloured hand over the strings
+        out["mask_iou_hand"] = out["mask_iou"]
+    return out
 
 
 def track_quality(track: PoseTrack, inputs: dict) -> dict:
