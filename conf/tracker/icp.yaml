@@ -4,7 +4,7 @@ name: icp
 model_points: 4000    # points sampled on each mesh
 voxel: 0.004          # metres: the observed cloud's voxel size
 max_points: 600       # observed points kept per frame
-inlier: 0.006         # metres: an observed point this near the model agrees with it
+inlier: 0.01           # metres: an observed point this near the model agrees with it (calibrated depth is off by ~1%)
 track_dist: 0.06      # metres: ICP's first correspondence distance from the predicted pose
 iterations: 20        # per ICP stage
 spins: 3              # turns about z per cube rotation at registration (24 x spins hypotheses)

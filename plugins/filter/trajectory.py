@@ -50,6 +50,9 @@ def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float
     return reasons
 
 
+STILL_WINDOW = 11  # frames (at 32 fps)
+
+
 class Inside:
     """How deep points are inside a mesh (0 outside): a Euclidean distance transform of the mesh's filled
     voxels (trimesh), looked up at the nearest voxel."""
@@ -149,8 +152,10 @@ class TrajectoryFilter(FilterPlugin):
         if target_name not in track.poses:
             raise ValueError(f"filter=trajectory: the track has no target '{target_name}' "
                              f"(it has {', '.join(names)})")
-        target = track.poses[target_name][track.valid[target_name]]
-        drift = np.linalg.norm(target[:, :3, 3] - target[0, :3, 3], axis=1).max()
+        target = track.poses[target_name][track.valid[target_name], :3, 3]
+        # a median over a third of a second: the tracker's jitter on a still target is not motion
+        target = ndimage.median_filter(target, size=(min(STILL_WINDOW, len(target)), 1), mode="nearest")
+        drift = np.linalg.norm(target - target[0], axis=1).max()
         if drift > self.opts.target_still_m:
             return f"target moves {drift * 100:.1f} cm"
         return ""

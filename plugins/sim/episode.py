@@ -15,6 +15,7 @@ mesh has its own frame). When the tracker loses the object, the episode fails wi
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import mujoco
@@ -29,6 +30,8 @@ from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
 from registry.options import check
+
+log = logging.getLogger("marionette.eval")
 
 
 @dataclass(frozen=True)
@@ -170,7 +173,8 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
         steps, failed = manipulate(seen, handle, policy, T_ee_obj, rec, lim)
         if failed:
             return with_track_error(failed, seen)
-    except TrackLost:
+    except TrackLost as e:
+        log.info("track lost: %s", e)
         return with_track_error(Episode(False, "track_lost", 0, {}), seen)
     retract(world, handle, task, T_world_start_seen, T_ee_obj, rec, lim)
     ok, err = success(task, world)

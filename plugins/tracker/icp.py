@@ -233,7 +233,7 @@ class IcpTracker(TrackerPlugin):
         model_points: int = 4000  # points sampled on each mesh
         voxel: float = 0.004  # metres: the observed cloud's voxel size
         max_points: int = 600  # observed points kept per frame (after the voxel grid)
-        inlier: float = 0.006  # metres: an observed point this near the model agrees with it
+        inlier: float = 0.01  # metres: an observed point this near the model agrees with it (calibrated depth: ~1% off)
         track_dist: float = 0.06  # metres: ICP's correspondence distance from the previous pose
         iterations: int = 20  # per ICP stage
         spins: int = 3  # turns about z per cube rotation at registration (24 x spins hypotheses)

@@ -55,3 +55,23 @@ def test_a_hidden_object_is_a_clear_error(scene_of):
     empty = Masks(labels=prompts.objects, index=np.zeros((1,) + cap.stereo.left.shape[:2], np.uint8))
     with pytest.raises(MeshError, match="purple mug"):
         StereoMesh().reconstruct(cap, empty, prompts.grasp)
+
+
+def test_rgbd_meshes_register_where_the_capture_saw_them_both_objects(scene_of):
+    """mesh=rgbd: the seen surface from the camera's depth, not from matching a textureless face; the
+    coffee machine too (its stereo mesh stays under the confidence threshold) registers at its reference
+    pose, above the tracker's threshold."""
+    from plugins.mesh.rgbd import RgbdMesh
+
+    task, cap, prompts, _ = scene_of("place")
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    depth = cap.scenes[cap.stereo_scene].depth
+    tracker = IcpTracker()
+    for name in prompts.objects:
+        mesh = RgbdMesh().reconstruct(cap, masks, name)
+        mesh.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+        assert mesh_quality({name: mesh}, {})["mesh_watertight"] == 1.0
+        T, conf, ok = tracker.follow(mesh, cap.camera).first(depth, masks.of(name)[0])
+        assert ok and conf > tracker.opts.min_confidence, (name, conf)
+        dt, dr = se3.distance(T, mesh.T_cam_mesh)
+        assert dt < 0.01 and np.degrees(dr) < 5.0, (name, dt, np.degrees(dr))
