@@ -64,7 +64,7 @@ def support_plane(depth: np.ndarray, K: np.ndarray, exclude: np.ndarray) -> tupl
 
 
 class StereoMesh(MeshPlugin):
-    version = "1"
+    version = "2"
 
     @dataclass(frozen=True)
     class Options:
@@ -169,7 +169,8 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     local = local[local[:, 2] > -0.01]  # nothing below the support plane
     x0 = mirror_plane(local, rim_quantile)
     lo = np.array([local[:, 0].min(), local[:, 1].min(), 0.0]) - 2 * voxel
-    hi = np.array([2 * x0 - local[:, 0].min(), local[:, 1].max(), local[:, 2].max()]) + 2 * voxel
+    # far enough back for the mirror image, and for every seen point (the mirror may be refused)
+    hi = np.array([max(2 * x0 - local[:, 0].min(), local[:, 0].max()), local[:, 1].max(), local[:, 2].max()]) + 2 * voxel
     axes = [np.arange(a, b + voxel, voxel) for a, b in zip(lo, hi)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     shape = [len(a) for a in axes]
@@ -177,12 +178,16 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     mirrored = grid.copy()
     mirrored[:, 0] = 2 * x0 - mirrored[:, 0]
     both = seen & visible_solid(mirrored, depth, mask, K, T_cam_mesh, tol).reshape(shape)
+    if explains(both, local, lo, voxel) >= MIRROR_KEEPS:
+        return both, lo
     # the mirror must not cut away what was seen (a flat or lopsided object is not symmetric about it):
-    # then the solid is what the view allows, bounded behind by the support plane
-    return (both if explains(both, local, lo, voxel) >= MIRROR_KEEPS else seen), lo
+    # then the solid is what the view allows, bounded behind by the support plane and a thickness
+    thin = visible_solid(grid, depth, mask, K, T_cam_mesh, tol, max_behind=REFUSED_THICKNESS).reshape(shape)
+    return thin, lo
 
 
 MIRROR_KEEPS = 0.9  # share of the observed points the mirrored solid must still contain
+REFUSED_THICKNESS = 0.04  # metres behind the seen surface, along the ray, when the mirror is refused
 
 
 def explains(occ: np.ndarray, points: np.ndarray, lo: np.ndarray, voxel: float) -> float:
@@ -208,8 +213,9 @@ def mirror_plane(local: np.ndarray, side: float) -> float:
 
 
 def visible_solid(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: np.ndarray,
-                  tol: float) -> np.ndarray:
-    """Points (mesh frame) that project into the mask and are not in front of the surface seen there."""
+                  tol: float, max_behind: float = np.inf) -> np.ndarray:
+    """Points (mesh frame) that project into the mask and are not in front of the surface seen there
+    (nor more than ``max_behind`` behind it)."""
     p = se3.apply(T_cam_mesh, points)
     z = p[:, 2]
     ok = z > 1e-3
@@ -224,7 +230,8 @@ def visible_solid(points: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np
     seen = np.zeros(len(p))
     seen[ok] = depth[v[ok], u[ok]]
     in_front = inside & (seen > 0) & (z < seen - tol)
-    return inside & ~in_front
+    too_far = inside & (seen > 0) & (z > seen + max_behind)
+    return inside & ~in_front & ~too_far
 
 
 def surface(occ: np.ndarray, origin: np.ndarray, voxel: float, max_faces: int) -> tuple[np.ndarray, np.ndarray]:

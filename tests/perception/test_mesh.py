@@ -12,7 +12,10 @@ from registry.artifacts import Masks
 
 # (task, Chamfer bound in metres): the mug and the coffee machine (mirror-symmetric, seen from the
 # side), the hanger (flat: the mirror is refused and the view's solid is kept) and the rack
-BOUNDS = [("place", 0.016), ("hang", 0.012)]
+BOUNDS = [("place", 0.011), ("hang", 0.009)]
+# mesh=rgbd, on the box-like and C-shaped targets whose stereo mesh was 2 to 5 cm off before the solid
+# reached behind every seen point and a refused mirror bounded it by a thickness
+RGBD_BOUNDS = [("insert", 0.009), ("place", 0.009)]
 
 
 def stereo_meshes(cap, prompts):
@@ -75,3 +78,16 @@ def test_rgbd_meshes_register_where_the_capture_saw_them_both_objects(scene_of):
         assert ok and conf > tracker.opts.min_confidence, (name, conf)
         dt, dr = se3.distance(T, mesh.T_cam_mesh)
         assert dt < 0.01 and np.degrees(dr) < 5.0, (name, dt, np.degrees(dr))
+
+
+@pytest.mark.parametrize("task_name,bound", RGBD_BOUNDS)
+def test_rgbd_meshes_are_metric_and_closed(scene_of, task_name, bound):
+    from plugins.mesh.rgbd import RgbdMesh
+
+    task, cap, prompts, _ = scene_of(task_name)
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    meshes = {n: RgbdMesh().reconstruct(cap, masks, n) for n in prompts.objects}
+    for m in meshes.values():
+        m.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    q = mesh_quality(meshes, {})
+    assert q["mesh_watertight"] == 1.0 and q["mesh_chamfer_m"] < bound, q
