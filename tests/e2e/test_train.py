@@ -131,6 +131,23 @@ def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
     assert "demos kept: 2/4" in out.stdout and "every_other: odd scene" in out.stdout
 
 
+# the real perception with every truth record sealed (registry/sealed.py): a plugin other than the sim
+# stand-ins (capture, video, depth) that reads the simulator's truth ends the run with exit code 2
+REAL = ["task=place", "robot=panda", "capture.n_scenes=3", "video.n_frames=41", "video.failure_rate=0.0",
+        "eval.episodes=1", "evaluator.max_steps=10", "policy.train_steps=100", "policy.warmup_steps=20",
+        "policy.batch_size=16", "filter=none", "tracker=icp", "mesh=rgbd", "evaluator.observe=camera",
+        "check_truth=true", "eval.record_video=false"]
+
+
+def test_the_real_perception_reads_no_truth(workdir):
+    root, env = workdir
+    out = _train(root, REAL, env)
+    assert out.returncode == 0, out.stderr[-4000:]
+    assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/1\)", out.stdout)
+    oracle = _train(root, REAL + ["evaluator.observe=sim"], env)  # reads the mesh's truth offset: caught
+    assert oracle.returncode == 2 and "read the simulator's hidden record" in oracle.stderr, oracle.stderr[-2000:]
+
+
 @pytest.mark.parametrize("args, expect", [
     (["tracker=icpp"], "unknown tracker plugin 'icpp'"),
     (["task=plac"], "unknown task 'plac'"),
