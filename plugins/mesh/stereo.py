@@ -64,7 +64,7 @@ def support_plane(depth: np.ndarray, K: np.ndarray, exclude: np.ndarray) -> tupl
 
 
 class StereoMesh(MeshPlugin):
-    version = "2"
+    version = "3"
 
     @dataclass(frozen=True)
     class Options:
@@ -169,6 +169,7 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     local = local[local[:, 2] > -0.01]  # nothing below the support plane
     x0 = mirror_plane(local, rim_quantile)
     lo = np.array([local[:, 0].min(), local[:, 1].min(), 0.0]) - 2 * voxel
+    lo[2] = 0.5 * voxel  # the lowest voxel centres half a voxel up: the surface's bottom on the plane
     # far enough back for the mirror image, and for every seen point (the mirror may be refused)
     hi = np.array([max(2 * x0 - local[:, 0].min(), local[:, 0].max()), local[:, 1].max(), local[:, 2].max()]) + 2 * voxel
     axes = [np.arange(a, b + voxel, voxel) for a, b in zip(lo, hi)]
