@@ -59,8 +59,9 @@ class ObjectTracker:
         fit = self.follow(obs, mask, guess)
         retry = self.lost_frames % self.o.retry_every == 0  # a global search is dear: not on every lost frame
         if (fit is None or fit.confidence < self.o.min_confidence) and retry:
-            again = self.register(obs, mask, extra=None if self.T is None else [self.T],
-                                  prefer=None if self.T is None else self.T[:3, :3])
+            # a real object turns only so far between frames: a twin beyond that is not it
+            bound = min(180.0, self.o.max_turn_deg * (self.lost_frames + 1))
+            again = self.register(obs, mask, extra=[self.T], prefer=self.T[:3, :3], max_turn_deg=bound)
             if again is not None and (fit is None or again.confidence > fit.confidence):
                 fit = again
         if fit is None or fit.confidence < self.o.min_confidence:
@@ -150,9 +151,11 @@ class ObjectTracker:
         return max(fits, key=lambda f: f.confidence)
 
     def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
-                 depth: np.ndarray | None = None, prefer: np.ndarray | None = None) -> Fit | None:
+                 depth: np.ndarray | None = None, prefer: np.ndarray | None = None,
+                 max_turn_deg: float = 180.0) -> Fit | None:
         """Global search over orientations; the best-scoring fit, its symmetric twins resolved towards
-        ``prefer`` (a rotation: the last good pose's, when the track was lost) or else the reference."""
+        ``prefer`` (a rotation: the last good pose's, when the track was lost) or else the reference.
+        With ``prefer``, fits turned more than ``max_turn_deg`` from it are not considered."""
         o3d = open3d()
 
         pts = np.asarray(obs.points)
@@ -171,6 +174,11 @@ class ObjectTracker:
                 T = self.icp(obs, T, self.o.inlier * 2, self.o.iterations)
             fits.append(self.assess(obs, T, mask, depth))
         fits = self.polish(obs, mask, depth, fits)
+        if prefer is not None and max_turn_deg < 180.0:
+            fits = [f for f in fits if np.degrees(Rotation.from_matrix(prefer.T @ f.T_cam_obj[:3, :3]).magnitude())
+                    <= max_turn_deg]
+            if not fits:
+                return None
         best = max(f.score for f in fits)
         if best <= 0:
             return None
@@ -226,7 +234,7 @@ class ObjectTracker:
 
 
 class IcpTracker(TrackerPlugin):
-    version = "2"
+    version = "3"
 
     @dataclass(frozen=True)
     class Options:
@@ -244,11 +252,12 @@ class IcpTracker(TrackerPlugin):
         min_pixels: int = 30  # fewer masked depth pixels: nothing to track
         erode_px: int = 2  # the mask's edge pixels (mixed depth) are dropped
         retry_every: int = 4  # while lost, registration from scratch is tried on every n-th frame
+        max_turn_deg: float = 20.0  # per frame since the last good one: how far a re-registration may turn
 
         def __post_init__(self):
             for k in ("model_points", "max_points", "iterations", "spins", "min_pixels", "retry_every"):
                 check(getattr(self, k) >= 1, k, f"must be >= 1, got {getattr(self, k)}")
-            for k in ("voxel", "inlier", "track_dist"):
+            for k in ("voxel", "inlier", "track_dist", "max_turn_deg"):
                 check(getattr(self, k) > 0, k, f"must be > 0 (metres), got {getattr(self, k)}")
             check(0.0 <= self.min_confidence < 1.0, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
             check(self.tie >= 0, "tie", f"must be >= 0, got {self.tie}")
