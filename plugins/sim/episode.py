@@ -78,11 +78,21 @@ def holding(handle: RobotHandle, seen: TruthObserver, T_ee_obj: np.ndarray, tol:
     return dt < tol and np.degrees(dr) < 45.0
 
 
+def on_table(T_world_obj: np.ndarray, mesh: Mesh, table_z: float = 0.0) -> np.ndarray:
+    """The pose moved vertically so that the mesh's lowest point is on the table."""
+    low = se3.apply(T_world_obj, np.asarray(mesh.vertices, dtype=float))[:, 2].min()
+    out = np.array(T_world_obj, dtype=float, copy=True)
+    out[2, 3] += table_z - low
+    return out
+
+
 def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
                        meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits, policy_seed: int):
     """Grasp the object; ``(T_ee_obj, None)`` when held, else ``(None, failed Episode)``."""
     T_world_target = seen.pose("target")  # observed once: the target stays still
-    T_world_obj = seen.pose("grasp")
+    # at rest, the object stands on the table: a tracker's error in height would sink a flat object's
+    # low pinches into the table (or float them), so the seen pose is set down on it
+    T_world_obj = on_table(seen.pose("grasp"), meshes[prompts.grasp])
     rel0 = se3.inv(T_world_target) @ T_world_obj
     plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
     policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the plan's first
@@ -100,7 +110,7 @@ def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: 
     g, q_pre, _ = chosen
     rec.phase = "approach"
     motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
-    T_grasp = seen.pose("grasp") @ g.T_obj_ee
+    T_grasp = on_table(seen.pose("grasp"), meshes[prompts.grasp]) @ g.T_obj_ee
     if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
                                  settle_timeout=0.5):
         return None, Episode(False, "ik_unreachable", 0)
