@@ -40,7 +40,8 @@ def perceive(task_name: str, n_good: int, kinds: list[str]):
     from tqdm import tqdm
 
     for scene, kind in enumerate(tqdm(labels, desc=f"{task_name}: videos", unit="video")):
-        video = FlowInterpolator().interpolate(SimVideo().generate(cap, scene, prompts, task, seed=scene, failure=kind), 2)
+        video = SimVideo().generate(cap, scene, prompts, task, seed=scene, failure=kind)
+        video = FlowInterpolator().interpolate(video, 2)
         depth = steps.calibrate(SimDepth().estimate(video), cap.scenes[scene].depth)[0]
         track = IcpTracker().track(video, depth, seg.segment(video, prompts.objects), meshes, cap.camera)
         tracks.append(track)

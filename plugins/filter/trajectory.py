@@ -1,10 +1,10 @@
-"""filter=trajectory: automatic rejection of bad demonstrations from their pose trajectories alone.
+"""filter=trajectory: automatic rejection of bad demonstrations from their pose tracks and meshes alone.
 
 The seed rejects by hand and names automatic filtering from trajectories as future work; these are the
 checks a person makes when looking at the tracks: the object jumps (teleports or the tracker lost it), the
 target moves (it must stay still; so does everything when the camera moves), the track is mostly invalid
-or is lost at the end (the object no longer looks like its mesh: it morphed), the two meshes overlap on
-the way more than where the demonstrations end (it passed through), or the final pose disagrees with where the other
+or is lost at the end (the object no longer looks like its mesh: it morphed), the two meshes overlap away
+from where the demonstration ends (it passed through), or the final pose disagrees with where the other
 demonstrations end (stopped short, or the wrong final pose).
 """
 from __future__ import annotations

@@ -171,7 +171,8 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     lo = np.array([local[:, 0].min(), local[:, 1].min(), 0.0]) - 2 * voxel
     lo[2] = 0.5 * voxel  # the lowest voxel centres half a voxel up: the surface's bottom on the plane
     # far enough back for the mirror image, and for every seen point (the mirror may be refused)
-    hi = np.array([max(2 * x0 - local[:, 0].min(), local[:, 0].max()), local[:, 1].max(), local[:, 2].max()]) + 2 * voxel
+    back = max(2 * x0 - local[:, 0].min(), local[:, 0].max())
+    hi = np.array([back, local[:, 1].max(), local[:, 2].max()]) + 2 * voxel
     axes = [np.arange(a, b + voxel, voxel) for a, b in zip(lo, hi)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     shape = [len(a) for a in axes]
