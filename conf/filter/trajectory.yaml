@@ -4,6 +4,7 @@ name: trajectory
 max_step_m: 0.06       # per frame at 32 fps; the puppet moves up to ~3.5 cm, a jump is 10-20 cm
 max_step_deg: 20.0
 target_still_m: 0.02   # in the camera frame: a moving camera moves the target too
+near_target_m: 0.05    # ... judged only while the grasped object is farther than this from the target
 min_valid: 0.9         # share of frames the tracker must have ...
 min_valid_end: 0.5     # ... and of the last fifth (a morphed object is lost and stays lost)
 final_tol_m: 0.03      # from the consensus final pose (the medoid of all demos' final poses)

@@ -92,6 +92,7 @@ class TrajectoryFilter(FilterPlugin):
         max_step_m: float = 0.06  # per frame at 32 fps; the puppet moves up to ~3.5 cm, a jump is 10-20 cm
         max_step_deg: float = 20.0
         target_still_m: float = 0.02
+        near_target_m: float = 0.05  # ... judged only while the grasped object is farther from the target
         min_valid: float = 0.9  # share of frames the tracker must have
         min_valid_end: float = 0.5  # ... and of the last fifth (a morphed object is lost and stays lost)
         final_tol_m: float = 0.03  # from the consensus final pose
@@ -101,14 +102,17 @@ class TrajectoryFilter(FilterPlugin):
 
         def __post_init__(self):
             for k in ("max_step_m", "max_step_deg", "target_still_m", "final_tol_m", "final_tol_deg",
-                      "pass_through", "pass_through_away_m"):
+                      "pass_through", "pass_through_away_m", "near_target_m"):
                 check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
             for k in ("min_valid", "min_valid_end"):
                 check(0.0 <= getattr(self, k) <= 1.0, k, f"must be in [0, 1], got {getattr(self, k)}")
 
     def judge(self, demos: list[Demo], tracks: list[PoseTrack], prompts: Prompts, task: dict,
               meshes: dict[str, Mesh] | None) -> FilterVerdict:
-        reasons = [self._single(demo, track, prompts.target) for demo, track in zip(demos, tracks)]
+        pair = (meshes[prompts.grasp], meshes[prompts.target]) if meshes and prompts.grasp in meshes \
+            and prompts.target in meshes else None
+        reasons = [self._single(demo, track, prompts.target, self._apart(track, pair, prompts))
+                   for demo, track in zip(demos, tracks)]
         finals = np.stack([d.T_target_grasp[-1] for d in demos])
         for i, r in enumerate(final_pose_outliers(finals, self.opts.final_tol_m, self.opts.final_tol_deg)):
             if not reasons[i] and r:
@@ -136,7 +140,23 @@ class TrajectoryFilter(FilterPlugin):
                        else "")
         return out
 
-    def _single(self, demo: Demo, track: PoseTrack, target_name: str) -> str:
+    def _apart(self, track: PoseTrack, pair: tuple[Mesh, Mesh] | None, prompts: Prompts) -> np.ndarray | None:
+        """Frames where the grasped object keeps ``near_target_m`` from the target's surface: on the
+        others it may hide part of the target, and its track may shift by centimetres (a rail hidden by
+        the hanger hung on it); None without meshes."""
+        if pair is None:
+            return None
+        from scipy.spatial import cKDTree
+
+        rng = np.random.default_rng(0)
+        pg, pt = (m.to_trimesh().sample(300, seed=rng) for m in pair)
+        tree = cKDTree(pt)
+        Tg, Tt = track.poses[prompts.grasp], track.poses[prompts.target]
+        rel = np.einsum("tij,tjk->tik", np.linalg.inv(Tt), Tg)
+        gap = np.array([tree.query(se3.apply(T, pg))[0].min() for T in rel])
+        return gap > self.opts.near_target_m
+
+    def _single(self, demo: Demo, track: PoseTrack, target_name: str, apart: np.ndarray | None = None) -> str:
         names = list(track.poses)
         valid = np.mean([track.valid[n].mean() for n in names])
         if valid < self.opts.min_valid:
@@ -152,7 +172,10 @@ class TrajectoryFilter(FilterPlugin):
         if target_name not in track.poses:
             raise ValueError(f"filter=trajectory: the track has no target '{target_name}' "
                              f"(it has {', '.join(names)})")
-        target = track.poses[target_name][track.valid[target_name], :3, 3]
+        seen = track.valid[target_name] & (apart if apart is not None else True)
+        target = track.poses[target_name][seen, :3, 3]
+        if len(target) < 2:
+            return ""
         # a median over a third of a second: the tracker's jitter on a still target is not motion
         target = ndimage.median_filter(target, size=(min(STILL_WINDOW, len(target)), 1), mode="nearest")
         drift = np.linalg.norm(target - target[0], axis=1).max()

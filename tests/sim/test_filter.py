@@ -60,3 +60,27 @@ def test_a_track_lost_at_the_end_is_rejected():
     v = TrajectoryFilter(min_valid=0.8).judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, None)
     assert v.keep == [True, True, True, False] and "last fifth" in v.reasons[3]
 
+
+
+def test_the_target_may_shift_only_while_the_object_is_at_it():
+    """A target hidden in part by the object arriving at it may be tracked a few cm off: that is not the
+    target moving. The same shift while the object is far away is."""
+    import trimesh
+
+    from registry.artifacts import Mesh
+
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    meshes = {n: Mesh(n, np.asarray(box.vertices), np.asarray(box.faces)) for n in ("g", "t")}
+    n = 100
+
+    def track(shift_from: int, shift_to: int) -> PoseTrack:
+        g = np.tile(np.eye(4), (n, 1, 1))
+        g[:, 0, 3] = np.linspace(0.5, 0.05, n)  # arrives against the target in the last frames
+        t = np.tile(np.eye(4), (n, 1, 1))
+        t[shift_from:shift_to, 1, 3] = 0.04
+        return PoseTrack(32, {"g": g, "t": t}, {"g": np.ones(n, bool), "t": np.ones(n, bool)})
+
+    tracks = [track(0, 0), track(0, 0), track(95, n), track(40, 60)]
+    demos = [steps.make_demo(0, t, "g", "t", {}) for t in tracks]
+    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, meshes)
+    assert v.keep == [True, True, True, False] and "target moves" in v.reasons[3], v.reasons
