@@ -6,8 +6,9 @@ table (figures measured in this one run; the machine's load changes the timings,
     python -m flows.bench_perception --tasks place,hang
 
 Per task: depth AbsRel (the seed's eq. 3.1 alone, and the robust calibration), mask IoU (colour
-segmenter), interpolation PSNR on the moving pixels (cross-fade vs flow), stereo mesh Chamfer, and the
-ICP tracker's error (ADD-S, translation) with the library mesh and with the stereo mesh, and its speed
+segmenter), interpolation PSNR on the moving pixels (cross-fade vs flow), each object's Chamfer with
+mesh=stereo and mesh=rgbd (``--meshes``: these alone, in seconds), and the ICP tracker's error (ADD-S,
+translation) with the library mesh and with the rgbd mesh, and its speed
 (object-frames per second on one core at 640 x 480).
 """
 from __future__ import annotations
@@ -31,7 +32,8 @@ def measure(task_name: str) -> dict:
     from plugins.interpolator.flow import FlowInterpolator
     from plugins.interpolator.linear import LinearInterpolator
     from plugins.mesh.sim import SimMesh
-    from plugins.mesh.stereo import MeshError, StereoMesh
+    from plugins.mesh.rgbd import RgbdMesh
+    from plugins.mesh.stereo import MeshError
     from plugins.prompter.template import TemplatePrompter
     from plugins.segmenter.color import ColorSegmenter
     from plugins.sim import metrics
@@ -60,7 +62,8 @@ def measure(task_name: str) -> dict:
     row["mask_iou"] = metrics.mask_quality(masks, {"interpolator": video})["mask_iou"]
     truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
     stereo_masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
-    for kind, plugin in (("sim", SimMesh()), ("stereo", StereoMesh())):
+    row.update(mesh_chamfers(cap, stereo_masks, prompts))
+    for kind, plugin in (("sim", SimMesh()), ("rgbd", RgbdMesh())):
         try:
             meshes = {n: plugin.reconstruct(cap, stereo_masks, n) for n in prompts.objects}
         except MeshError as e:
@@ -68,8 +71,6 @@ def measure(task_name: str) -> dict:
             continue
         for m in meshes.values():
             m.truth = truth
-        if kind == "stereo":
-            row["chamfer_mm"] = 1000 * metrics.mesh_quality(meshes, {})["mesh_chamfer_m"]
         t0 = time.perf_counter()
         track = IcpTracker().track(video, depth, masks, meshes, cap.camera)
         seconds = time.perf_counter() - t0
@@ -82,13 +83,49 @@ def measure(task_name: str) -> dict:
     return row
 
 
+def mesh_chamfers(cap, stereo_masks, prompts) -> dict:
+    """Chamfer (mm) of each object's mesh=stereo and mesh=rgbd mesh against the library mesh."""
+    from plugins.mesh.rgbd import RgbdMesh
+    from plugins.mesh.stereo import MeshError, StereoMesh
+    from plugins.sim import metrics
+
+    out = {}
+    for kind, plugin in (("stereo", StereoMesh()), ("rgbd", RgbdMesh())):
+        cells = []
+        for n in prompts.objects:
+            try:
+                m = plugin.reconstruct(cap, stereo_masks, n)
+            except MeshError as e:
+                cells.append(f"{n}: {e}")
+                continue
+            m.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+            cells.append(f"{n.split()[-1]} {1000 * metrics.mesh_quality({n: m}, {})['mesh_chamfer_m']:.1f}")
+        out[f"chamfer_{kind}"] = ", ".join(cells)
+    return out
+
+
+def meshes_only(task_name: str) -> dict:
+    import yaml
+
+    from flows.preflight import CONF
+    from plugins.capture.sim import SimCapture
+    from plugins.prompter.template import TemplatePrompter
+    from plugins.segmenter.color import ColorSegmenter
+
+    task = yaml.safe_load((CONF / "task" / f"{task_name}.yaml").read_text())
+    cap = SimCapture(n_scenes=3).capture(task)
+    prompts = TemplatePrompter().expand(task["prompt"], [s.rgb for s in cap.scenes])
+    return mesh_chamfers(cap, ColorSegmenter().segment(cap.stereo_video(), prompts.objects), prompts)
+
+
 COLUMNS = [("absrel_eq31", "AbsRel eq.3.1", "{:.3f}"), ("absrel_robust", "AbsRel robust", "{:.3f}"),
            ("mask_iou", "mask IoU", "{:.3f}"), ("psnr_moving_fade", "PSNR fade", "{:.1f}"),
-           ("psnr_moving_flow", "PSNR flow", "{:.1f}"), ("chamfer_mm", "stereo Chamfer mm", "{:.1f}"),
+           ("psnr_moving_flow", "PSNR flow", "{:.1f}"), ("chamfer_stereo", "Chamfer mm (stereo)", "{}"),
+           ("chamfer_rgbd", "Chamfer mm (rgbd)", "{}"),
            ("adds_mm_sim", "ADD-S mm (lib mesh)", "{:.1f}"), ("trans_mm_sim", "trans mm (lib)", "{:.1f}"),
            ("valid_sim", "valid (lib)", "{:.2f}"), ("fps_sim", "obj-frames/s (lib)", "{:.0f}"),
-           ("adds_mm_stereo", "ADD-S mm (stereo)", "{:.1f}"), ("valid_stereo", "valid (stereo)", "{:.2f}"),
-           ("fps_stereo", "obj-frames/s (stereo)", "{:.0f}")]
+           ("adds_mm_rgbd", "ADD-S mm (rgbd)", "{:.1f}"), ("valid_rgbd", "valid (rgbd)", "{:.2f}"),
+           ("fps_rgbd", "obj-frames/s (rgbd)", "{:.0f}")]
 
 
 def main() -> None:
@@ -96,8 +133,14 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default="insert,stack,align,pour,place,hang")
+    ap.add_argument("--meshes", action="store_true", help="only the meshes' Chamfer distances (seconds per task)")
     args = ap.parse_args()
     tasks = args.tasks.split(",")
+    if args.meshes:
+        for t in tasks:
+            r = meshes_only(t)
+            print(f"{t}: stereo {r['chamfer_stereo']} | rgbd {r['chamfer_rgbd']} (mm)", flush=True)
+        return
     rows = {t: measure(t) for t in tqdm(tasks, desc="perception benchmark", unit="task")}
     print("| task | " + " | ".join(c[1] for c in COLUMNS) + " |")
     print("|---|" + "---:|" * len(COLUMNS))
