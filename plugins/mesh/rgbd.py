@@ -8,40 +8,19 @@ object's large flat faces; the camera's depth does not depend on texture. Pixels
 (holes at edges, shiny or dark surfaces on a real sensor) fall back to the stereo disparity."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
 from plugins.common.o3d import open3d
 from plugins.mesh.stereo import MeshError, StereoMesh
 from registry.artifacts import Capture
-from registry.options import check
 
 
 class RgbdMesh(StereoMesh):
     version = "1"
 
-    @dataclass(frozen=True)
-    class Options:
-        erode_px: int = 2  # mask edge pixels dropped
-        voxel: float = 0.003  # metres (points and the solid's grid)
-        outlier_neighbours: int = 20  # statistical outlier removal: neighbours ...
-        outlier_std: float = 2.0  # ... and the spread beyond which a point goes
-        rim_quantile: float = 0.85  # the mirror plane runs through the points this far out to either side
-        max_faces: int = 4000  # the surface is decimated to at most this many triangles
-        min_points: int = 200  # fewer: no mesh (the object is hidden)
-        carve_tol: float = 0.003  # metres: how far in front of the seen surface a voxel may still be solid
-        num_disparities: int = 128  # the stereo fallback's SGBM search range (pixels without depth)
-        block_size: int = 5
-        speckle: float = 0.01
-
-        def __post_init__(self):
-            check(self.voxel > 0, "voxel", f"must be > 0 (metres), got {self.voxel}")
-            check(0.5 <= self.rim_quantile <= 1.0, "rim_quantile", f"must be in [0.5, 1], got {self.rim_quantile}")
-            check(self.max_faces >= 100, "max_faces", f"must be >= 100, got {self.max_faces}")
-            for k in ("erode_px", "outlier_neighbours", "min_points"):
-                check(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
+    # the same options as mesh=stereo: its SGBM settings serve the pixels the RGB-D depth has no value for
+    Options = StereoMesh.Options
 
     def depth_of(self, capture: Capture, mask: np.ndarray, K: np.ndarray) -> np.ndarray:
         """The RGB-D depth (m) on the mask, the stereo depth where it has none, 0 elsewhere."""
