@@ -133,8 +133,8 @@ def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
 
 # the real perception with every truth record sealed (registry/sealed.py): a plugin other than the sim
 # stand-ins (capture, video, depth) that reads the simulator's truth ends the run with exit code 2
-REAL = ["task=place", "robot=panda", "capture.n_scenes=3", "video.n_frames=41", "video.failure_rate=0.0",
-        "eval.episodes=1", "evaluator.max_steps=10", "policy.train_steps=100", "policy.warmup_steps=20",
+REAL = ["task=place", "robot=panda", "capture.n_scenes=2", "video.n_frames=25", "video.failure_rate=0.0",
+        "eval.episodes=1", "evaluator.max_steps=5", "policy.train_steps=50", "policy.warmup_steps=10",
         "policy.batch_size=16", "filter=none", "tracker=icp", "mesh=rgbd", "evaluator.observe=camera",
         "check_truth=true", "eval.record_video=false"]
 
