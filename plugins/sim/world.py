@@ -162,6 +162,7 @@ class SimWorld:
     def _place_camera(self, cam_id: int, T_world_cv: np.ndarray) -> None:
         self.model.cam_pos[cam_id], self.model.cam_quat[cam_id] = se3.T_to_mj(mj_camera_pose(T_world_cv))
         mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)  # cameras' world poses (mj_kinematics leaves them)
 
     def _render_now(self, camera, rgb, depth, seg, decorate, alter) -> dict:
         with render.GL_LOCK:

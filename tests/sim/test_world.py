@@ -170,3 +170,17 @@ def test_world_holds_the_loaded_task(task):
     assert w.task["release"] == "open" and w.task["particles"]["count"] == 0 and "rpy" in w.task["goal"]
     assert task.get("release") == "open" and "particles" not in task  # the caller's dict untouched
     w.close()
+
+
+def test_a_camera_effect_moves_the_view_for_that_render_only(world, task):
+    """camera_moves videos: the rendered depth is that of the moved camera (a point's depth changes by
+    the camera's shift along its view axis), and the next plain render is the original view again."""
+    world.set_pose("target", target_pose(task))
+    plain = world.render_depth()
+    moved = world.render_depth(effects={"camera": se3.trans(0.0, 0.0, 0.05)})  # 5 cm forward
+    both = (plain > 0) & (moved > 0)
+    centre = both[200:280, 280:360]
+    assert centre.any()
+    dz = np.median((plain - moved)[200:280, 280:360][centre])
+    assert dz == pytest.approx(0.05, abs=0.01)
+    assert np.array_equal(world.render_depth(), plain)
