@@ -70,18 +70,23 @@ class Inside:
         return out
 
 
-def overlap(grasp: Mesh, target: Mesh, T_cam_grasp: np.ndarray, T_cam_target: np.ndarray,
-            n: int = 400, every: int = 2) -> np.ndarray:
-    """Per frame (every ``every``-th), the share of either mesh's points inside the other's solid (the
-    larger of the two; thin parts such as a bowl's wall or a rack's pole show as the other's share)."""
-    rng = np.random.default_rng(0)
-    pg, pt = (m.to_trimesh().sample(n, seed=rng) for m in (grasp, target))
-    in_t, in_g = Inside(target), Inside(grasp)
-    out = []
-    for Tg, Tt in zip(T_cam_grasp[::every], T_cam_target[::every]):
-        T_t_g = se3.inv(Tt) @ Tg
-        out.append(max((in_t(se3.apply(T_t_g, pg)) > 0).mean(), (in_g(se3.apply(se3.inv(T_t_g), pt)) > 0).mean()))
-    return np.array(out)
+class Overlap:
+    """Per frame, the share of either mesh's points inside the other's solid (the larger of the two; thin
+    parts such as a bowl's wall or a rack's pole show as the other's share). The solids are built once
+    per mesh pair and serve every demonstration."""
+
+    def __init__(self, grasp: Mesh, target: Mesh, n: int = 400):
+        rng = np.random.default_rng(0)
+        self.pg, self.pt = (m.to_trimesh().sample(n, seed=rng) for m in (grasp, target))
+        self.in_t, self.in_g = Inside(target), Inside(grasp)
+
+    def __call__(self, T_cam_grasp: np.ndarray, T_cam_target: np.ndarray) -> np.ndarray:
+        out = []
+        for Tg, Tt in zip(T_cam_grasp, T_cam_target):
+            T_t_g = se3.inv(Tt) @ Tg
+            out.append(max((self.in_t(se3.apply(T_t_g, self.pg)) > 0).mean(),
+                           (self.in_g(se3.apply(se3.inv(T_t_g), self.pt)) > 0).mean()))
+        return np.array(out)
 
 
 class TrajectoryFilter(FilterPlugin):
@@ -128,10 +133,11 @@ class TrajectoryFilter(FilterPlugin):
                       tname: str) -> list[str]:
         """The grasped object may end inside the target's (reconstructed, perhaps filled) mesh, as a mug
         in a machine or a bowl in a bowl; away from that end the two may not overlap."""
+        lap_of = Overlap(grasp, target)
         out = []
         for t in tracks:
             Tg, Tt = t.poses[gname][::2], t.poses[tname][::2]
-            lap = overlap(grasp, target, Tg, Tt, every=1)
+            lap = lap_of(Tg, Tt)
             rel = np.einsum("tij,tjk->tik", np.linalg.inv(Tt), Tg)
             away = np.linalg.norm(rel[:, :3, 3] - rel[-1, :3, 3], axis=1) > self.opts.pass_through_away_m
             ok = away & (t.valid[gname] & t.valid[tname])[::2]
