@@ -188,9 +188,7 @@ class SimWorld:
 
     def render_stereo(self, baseline: float = 0.12) -> StereoPair:
         """Left = ``zed``; right = a camera displaced by +baseline along the camera's x."""
-        T_right = mj_camera_pose(self.T_world_cam @ se3.trans(float(baseline)))
-        self.model.cam_pos[self._cam_right_id] = T_right[:3, 3]
-        mujoco.mj_kinematics(self.model, self.data)
+        self._place_camera(self._cam_right_id, self.T_world_cam @ se3.trans(float(baseline)))
         left = self._render("zed")["rgb"]
         right = self._render("zed_right")["rgb"]
         return StereoPair(left=left, right=right, baseline=float(baseline))

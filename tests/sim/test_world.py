@@ -184,3 +184,10 @@ def test_a_camera_effect_moves_the_view_for_that_render_only(world, task):
     dz = np.median((plain - moved)[200:280, 280:360][centre])
     assert dz == pytest.approx(0.05, abs=0.01)
     assert np.array_equal(world.render_depth(), plain)
+
+
+def test_the_stereo_baseline_moves_the_right_camera(world):
+    """The right image follows the asked baseline, not the one the world was built with."""
+    a, b = world.render_stereo(0.12), world.render_stereo(0.2)
+    assert np.array_equal(a.left, b.left)
+    assert np.abs(a.right.astype(int) - b.right.astype(int)).mean() > 1.0
