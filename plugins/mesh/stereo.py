@@ -64,7 +64,7 @@ def support_plane(depth: np.ndarray, K: np.ndarray, exclude: np.ndarray) -> tupl
 
 
 class StereoMesh(MeshPlugin):
-    version = "3"
+    version = "4"
 
     @dataclass(frozen=True)
     class Options:
@@ -183,13 +183,37 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     if explains(both, local, lo, voxel) >= MIRROR_KEEPS:
         return both, lo
     # the mirror must not cut away what was seen (a flat or lopsided object is not symmetric about it):
-    # then the solid is what the view allows, bounded behind by the support plane and a thickness
+    # then the solid is what the view allows, bounded behind by the support plane and a thickness, and
+    # standing on the footprint its seen surface covers seen from above (a slanted view's shadow is not
+    # solid: a flat bar would grow a wedge on its far side, and no grasp would find parallel faces there)
     thin = visible_solid(grid, depth, mask, K, T_cam_mesh, tol, max_behind=REFUSED_THICKNESS).reshape(shape)
-    return thin, lo
+    return thin & footprint(seen_points(depth, mask, K, T_cam_mesh), lo, shape, voxel)[:, :, None], lo
 
 
 MIRROR_KEEPS = 0.9  # share of the observed points the mirrored solid must still contain
 REFUSED_THICKNESS = 0.04  # metres behind the seen surface, along the ray, when the mirror is refused
+
+
+def seen_points(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: np.ndarray) -> np.ndarray:
+    """Every masked pixel's surface point (mesh frame), the mask's edge pixels left out (their depth
+    mixes the object's with what lies behind it)."""
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    v, u = np.nonzero(inner & (depth > 0))
+    z = depth[v, u]
+    pts = np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+    return se3.apply(se3.inv(T_cam_mesh), pts)
+
+
+def footprint(local: np.ndarray, lo: np.ndarray, shape, voxel: float) -> np.ndarray:
+    """The (x, y) cells of the grid under a seen point, small gaps closed."""
+    import scipy.ndimage as ndi
+
+    idx = np.floor((local[:, :2] - lo[:2]) / voxel + 0.5).astype(int)
+    ok = np.all((idx >= 0) & (idx < np.array(shape[:2])), axis=1)
+    cells = np.zeros(shape[:2], dtype=bool)
+    cells[idx[ok, 0], idx[ok, 1]] = True
+    cells = ndi.binary_closing(cells, iterations=2, border_value=0)
+    return ndi.binary_dilation(cells, iterations=1)
 
 
 def explains(occ: np.ndarray, points: np.ndarray, lo: np.ndarray, voxel: float) -> float:

@@ -15,7 +15,7 @@ from registry.artifacts import Masks
 BOUNDS = [("place", 0.011), ("hang", 0.009)]
 # mesh=rgbd, on the box-like and C-shaped targets whose stereo mesh was 2 to 5 cm off before the solid
 # reached behind every seen point and a refused mirror bounded it by a thickness
-RGBD_BOUNDS = [("insert", 0.009), ("place", 0.009)]
+RGBD_BOUNDS = [("insert", 0.009), ("place", 0.009), ("hang", 0.006)]
 
 
 def stereo_meshes(cap, prompts):
@@ -91,3 +91,28 @@ def test_rgbd_meshes_are_metric_and_closed(scene_of, task_name, bound):
         m.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
     q = mesh_quality(meshes, {})
     assert q["mesh_watertight"] == 1.0 and q["mesh_chamfer_m"] < bound, q
+    # the view's shadow is not solid: a refused mirror's solid stands on the footprint seen from above
+    # (the mug and the hanger came out 99% and 69% too large before; the machine's C stays hard: 53%)
+    assert q["mesh_volume_err"] < 0.4, q
+
+
+def test_a_hand_can_take_the_reconstructed_hanger_by_its_bar(scene_of):
+    """The flat hanger's trouser bar, seen from a slant, keeps two parallel faces 12 mm apart: antipodal
+    grasps from above are found on it as on the library mesh (6 were left when the shadow was solid)."""
+    from plugins.grasp.antipodal import AntipodalGrasp
+    from plugins.mesh.rgbd import RgbdMesh
+    from registry.artifacts import GripperSpec
+    from tests.robot._scene import robot_options
+
+    task, cap, prompts, lib = scene_of("hang")
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    g = robot_options("ur5")["gripper"]
+    hand = GripperSpec(spheres=np.asarray(g["spheres"], float).reshape(-1, 4),
+                       max_opening=float(g["max_opening"]), min_width=float(g["min_width"]))
+    T_world_obj = se3.trans(0.45, -0.2, 0.0)
+    counts = {}
+    for tag, mesh in (("lib", lib[prompts.grasp]), ("rgbd", RgbdMesh().reconstruct(cap, masks, prompts.grasp))):
+        planner = AntipodalGrasp()
+        planner.propose(mesh, T_world_obj, None, np.eye(4), np.zeros((0, 4, 4)), hand)
+        counts[tag] = planner.last_stats["object"]
+    assert counts["rgbd"] >= 0.3 * counts["lib"], counts
