@@ -45,6 +45,8 @@ def before_work(cfg: DictConfig, dag: list[Node], settings: Settings) -> dict:
         parse(schema, plain(cfg[section]), section)
     for kind in kinds(dag):
         settings.options(kind)
+    for kind in kinds(dag):  # the files and weights each plugin will read, before any work
+        settings.plugin(kind).preflight()
     task = load_task(plain(cfg.task), source=str(CONF / "task" / f"{cfg.task.name}.yaml"))
     # a robot whose description cannot be used fails here, not after the demos are made (built once:
     # the run uses this same instance)

@@ -45,6 +45,11 @@ class Plugin(ABC):
         self.opts = parse(self.Options, options, self.kind or type(self).__name__)
         self.options = as_dict(self.opts)
 
+    def preflight(self) -> None:
+        """Check what this plugin will read (input files, model weights) before any node of the run
+        computes; raise an ``InputError`` whose one line names the file and what is wrong with it. Keep it
+        cheap: headers and sizes, not the work itself."""
+
 
 class CapturePlugin(Plugin):
     kind = "capture"
