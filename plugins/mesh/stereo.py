@@ -183,15 +183,20 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     if explains(both, local, lo, voxel) >= MIRROR_KEEPS:
         return both, lo
     # the mirror must not cut away what was seen (a flat or lopsided object is not symmetric about it):
-    # then the solid is what the view allows, bounded behind by the support plane and a thickness, and
-    # standing on the footprint its seen surface covers seen from above (a slanted view's shadow is not
-    # solid: a flat bar would grow a wedge on its far side, and no grasp would find parallel faces there)
+    # then the solid is what the view allows, bounded behind by the support plane and a thickness
     thin = visible_solid(grid, depth, mask, K, T_cam_mesh, tol, max_behind=REFUSED_THICKNESS).reshape(shape)
+    if local[:, 2].max() > FOOTPRINT_MAX_HEIGHT:
+        return thin, lo
+    # and a low object stands on the footprint its seen surface covers from above: the camera sees all of
+    # its top, so the slanted view's shadow behind it is empty (else a flat bar grows a wedge on its far
+    # side, where no grasp finds a face parallel to its near one). A tall one's walls hide their depth
+    # (a rack's post seen from the front): there the thickness alone bounds it
     return thin & footprint(seen_points(depth, mask, K, T_cam_mesh), lo, shape, voxel)[:, :, None], lo
 
 
 MIRROR_KEEPS = 0.9  # share of the observed points the mirrored solid must still contain
 REFUSED_THICKNESS = 0.04  # metres behind the seen surface, along the ray, when the mirror is refused
+FOOTPRINT_MAX_HEIGHT = 0.2  # metres: a refused mirror's object up to this tall stands on its seen footprint
 
 
 def seen_points(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: np.ndarray) -> np.ndarray:
