@@ -184,6 +184,8 @@ class Pipeline:
         ident: dict[str, Any] = {"call": registry.function_hash(node.call)}
         for k in ((node.kind,) if node.kind else ()) + node.uses:
             ident[k] = {"plugin": registry.identity(k, s.name(k)), "options": s.options(k)}
+            if node.kind == k and (files := s.plugin(k).fingerprint()):
+                ident[k]["files"] = files
         if node.config:
             ident["config"] = s.step_config(node.config)
         return ident

@@ -50,6 +50,12 @@ class Plugin(ABC):
         computes; raise an ``InputError`` whose one line names the file and what is wrong with it. Keep it
         cheap: headers and sizes, not the work itself."""
 
+    def fingerprint(self) -> str:
+        """What the plugin reads from outside its options (the contents of an input folder), as a digest
+        that enters every cache key of its node: a folder edited in place is then read again, not served
+        stale from the cache. "" (the default): the options say it all."""
+        return ""
+
 
 class CapturePlugin(Plugin):
     kind = "capture"

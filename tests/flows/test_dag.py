@@ -32,8 +32,8 @@ def test_an_input_must_be_an_earlier_node_or_a_parameter():
 
 
 class _Settings:
-    def __init__(self, options):
-        self._options = options
+    def __init__(self, options, files=""):
+        self._options, self._files = options, files
 
     def name(self, kind):
         return "trajectory"
@@ -43,6 +43,14 @@ class _Settings:
 
     def step_config(self, section):
         return {}
+
+    def plugin(self, kind):
+        files = self._files
+
+        class Reads:
+            def fingerprint(self):
+                return files
+        return Reads()
 
 
 def test_key_follows_inputs_options_and_call_code():
@@ -55,3 +63,6 @@ def test_key_follows_inputs_options_and_call_code():
     other = Node("filter", _reads_more, kind="filter", inputs=("a",))
     assert registry.function_hash(_two) != registry.function_hash(_reads_more)
     assert p.key(other, {"a": dag_mod.Param(1)}) != k
+    # what the plugin reads from disk (a capture folder's contents) enters the key too
+    edited = dag_mod.Pipeline([node], None, _Settings({"x": 1}, files="other contents"), lambda s: {}, len)
+    assert edited.key(node, {"a": dag_mod.Param(1)}) != k
