@@ -4,6 +4,7 @@ from __future__ import annotations
 from registry.artifacts import Demo, FilterVerdict, Mesh, PoseTrack, Prompts
 from registry.contracts import FilterPlugin
 from registry.options import NoOptions
+from registry.options import InputError
 
 
 class SimFilter(FilterPlugin):
@@ -15,7 +16,7 @@ class SimFilter(FilterPlugin):
         reasons = []
         for d in demos:
             if d.truth is None:
-                raise ValueError("filter=sim needs the simulator's hidden record (video=sim); use filter=trajectory")
+                raise InputError("filter=sim needs the simulator's hidden record (video=sim); use filter=trajectory")
             failure = d.truth.get("failure", "")
             reasons.append(f"video failure: {failure}" if failure else "")
         return FilterVerdict(keep=[not r for r in reasons], reasons=reasons)

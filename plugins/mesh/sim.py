@@ -8,6 +8,7 @@ from registry import se3
 from registry.artifacts import Capture, Masks, Mesh
 from registry.contracts import MeshPlugin
 from registry.options import NoOptions
+from registry.options import InputError
 
 
 def seen_at(capture: Capture, role: str) -> np.ndarray:
@@ -25,7 +26,8 @@ class SimMesh(MeshPlugin):
     def reconstruct(self, capture: Capture, masks: Masks | None, name: str) -> Mesh:
         task = (capture.truth or {}).get("task")
         if task is None:
-            raise ValueError("mesh=sim needs a capture from capture=sim (capture.truth['task'])")
+            raise InputError("mesh=sim is an oracle: it needs a capture from capture=sim (capture.truth['task']), "
+                             "which this capture does not carry; use mesh=rgbd or mesh=stereo for it")
         for role in ("grasp", "target"):
             obj = task[role]
             if name in (role, obj["name"]):

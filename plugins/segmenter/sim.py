@@ -12,6 +12,7 @@ from plugins.sim.replay import frame_states, replay_world, require_truth
 from registry.artifacts import Masks, Video
 from registry.contracts import SegmenterPlugin
 from registry.options import NoOptions
+from registry.options import InputError
 
 
 def truth_masks(video: Video, labels: list[str]) -> Masks:
@@ -41,7 +42,7 @@ class SimSegmenter(SegmenterPlugin):
 
     def segment(self, video: Video, prompts: list[str]) -> Masks:
         if not isinstance(video, Video) or not video.truth or "task" not in video.truth:
-            raise RuntimeError("segmenter=sim is an oracle: it re-renders the sim video's hidden truth "
+            raise InputError("segmenter=sim is an oracle: it re-renders the sim video's hidden truth "
                                "(video.truth from video=sim), which this input does not carry; use a real "
                                "segmenter (e.g. segmenter=color) for it")
         return truth_masks(video, prompts)

@@ -20,6 +20,7 @@ from plugins.sim.task import load_task
 from plugins.sim.world import SimWorld
 from registry import se3
 from registry.artifacts import Video
+from registry.options import InputError
 
 _CACHE: "OrderedDict[tuple, SimWorld]" = OrderedDict()
 _CACHE_LOCK = threading.Lock()
@@ -46,7 +47,7 @@ def cached_world(task: dict, height: int = 480, width: int = 640) -> SimWorld:
 def require_truth(video: Video, who: str) -> dict:
     t = video.truth
     if not t or "task" not in t or ("poses" not in t and "T_world_grasp" not in t):
-        raise ValueError(f"{who}: this plugin replays the simulator's hidden truth and needs a video "
+        raise InputError(f"{who}: this plugin replays the simulator's hidden truth and needs a video "
                          f"from video=sim (video.truth with 'poses' and 'task'); got truth=None")
     return t
 

@@ -1,6 +1,8 @@
 import numpy as np
 import pytest
 
+from registry.options import InputError
+
 from plugins.capture.sim import SimCapture
 from plugins.depth.sim import SimDepth
 from plugins.mesh.sim import SimMesh
@@ -158,7 +160,7 @@ def test_segmenter_and_tracker(video, task, capture):
     assert still.index.shape == (1, 480, 640)
     mug = still.of(labels[0])[0]
     assert mug.sum() > 500 and np.array_equal(mug, capture.scenes[3].depth * mug > 0)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(InputError, match="segmenter=sim is an oracle"):  # one line, not a traceback
         SimSegmenter().segment(Video(frames=video.frames[:1], fps=16.0, scene=0), labels)
 
     mesh = SimMesh().reconstruct(capture, masks, labels[0])
