@@ -231,21 +231,9 @@ def test_unset_paths_are_one_line():
         FolderVideo().preflight()
 
 
-def _plugin_site(tmp_path: Path) -> Path:
-    """The two plugins' entry points, for a flows.train subprocess while pyproject.toml does not declare
-    them yet (a distribution of entry points only: the code is the checkout's)."""
-    dist = tmp_path / "site" / "marionette_folder_inputs-0.dist-info"
-    dist.mkdir(parents=True)
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: marionette-folder-inputs\nVersion: 0\n")
-    (dist / "entry_points.txt").write_text("[marionette.capture]\nfolder = plugins.capture.folder:FolderCapture\n\n"
-                                           "[marionette.video]\nfolder = plugins.video.folder:FolderVideo\n")
-    return dist.parent
-
-
 def test_train_stops_before_any_work_on_a_missing_capture(tmp_path):
     missing = tmp_path / "no-such-capture"
-    env = {**os.environ, "PYTHONPATH": str(_plugin_site(tmp_path)), "MARIONETTE_HOME": str(tmp_path / "state"),
-           "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
+    env = {**os.environ, "MARIONETTE_HOME": str(tmp_path / "state"), "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
     run = subprocess.run([sys.executable, "-m", "flows.train", "capture=folder", f"capture.path={missing}",
                           f"hydra.run.dir={tmp_path / 'hydra'}"],
                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
