@@ -151,6 +151,12 @@ class Settings:
         return plain(self.cfg[section])
 
 
+def _fingerprint(plugin) -> str:
+    """What the plugin reads from disk beyond its options (``Plugin.fingerprint``; "" for a stand-in)."""
+    read = getattr(plugin, "fingerprint", None)
+    return read() if callable(read) else ""
+
+
 class Pipeline:
     """Runs a DAG table: one Prefect task per node (and per scene), keyed, cached and logged."""
 
@@ -184,7 +190,7 @@ class Pipeline:
         ident: dict[str, Any] = {"call": registry.function_hash(node.call)}
         for k in ((node.kind,) if node.kind else ()) + node.uses:
             ident[k] = {"plugin": registry.identity(k, s.name(k)), "options": s.options(k)}
-            if node.kind == k and (files := s.plugin(k).fingerprint()):
+            if node.kind == k and (files := _fingerprint(s.plugin(k))):
                 ident[k]["files"] = files
         if node.config:
             ident["config"] = s.step_config(node.config)
