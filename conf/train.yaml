@@ -42,6 +42,9 @@ mlflow:
 hydra:
   job:
     chdir: false
+  callbacks:
+    failed_jobs:                 # a job failing on bad input does not stop the sweep; it ends with exit 2
+      _target_: flows.sweep.FailedJobs
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${task.name}-${robot.label}
   sweep:

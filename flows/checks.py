@@ -60,6 +60,8 @@ def quiet_libraries() -> None:
     """Our own lines say what happened; Prefect's run records and HTTP chatter stay out of the console."""
     for name in ("prefect", "httpx", "httpcore", "alembic", "mlflow", "urllib3", "trimesh", "OpenGL"):
         logging.getLogger(name).setLevel(logging.CRITICAL if name == "prefect" else logging.WARNING)
+    # "Still processing items" while a failed run's events drain at exit
+    logging.getLogger("EventsWorker").setLevel(logging.ERROR)
     # "only got N/M samples" from even surface sampling: the grasp plugin falls back on its own
     logging.getLogger("trimesh.sample").setLevel(logging.ERROR)
 

@@ -169,13 +169,16 @@ def run(cfg: DictConfig) -> dict:
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
 def main(cfg: DictConfig) -> float:
-    from flows import report
+    from flows import report, sweep
     from flows.checks import RUN_ERRORS, quiet_libraries
 
     quiet_libraries()
     try:
         out = run(cfg)
     except RUN_ERRORS as e:
+        if sweep.in_multirun():  # the sweep goes on; it ends with exit code 2 and the failed jobs
+            sweep.record_failure(str(e))
+            return float("nan")
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
     return report.finish(cfg, out, DAG)

@@ -146,6 +146,7 @@ def test_the_real_perception_reads_no_truth(workdir):
     assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/1\)", out.stdout)
     oracle = _train(root, REAL + ["evaluator.observe=sim"], env)  # reads the mesh's truth offset: caught
     assert oracle.returncode == 2 and "read the simulator's hidden record" in oracle.stderr, oracle.stderr[-2000:]
+    assert "Traceback" not in oracle.stderr, oracle.stderr[-4000:]  # a node's bad input is one line, not Prefect's log
 
 
 @pytest.mark.parametrize("args, expect", [

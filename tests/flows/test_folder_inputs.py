@@ -242,6 +242,20 @@ def test_train_stops_before_any_work_on_a_missing_capture(tmp_path):
     assert not (tmp_path / "state" / "artifacts").exists()  # no node ran
 
 
+def test_a_sweep_goes_on_past_a_job_that_fails_on_bad_input(tmp_path):
+    """Hydra multirun: each failing job prints its one line and the next job runs; the sweep ends with
+    exit code 2 and the list of failed jobs (flows/sweep.py)."""
+    env = {**os.environ, "MARIONETTE_HOME": str(tmp_path / "state"), "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
+    run = subprocess.run([sys.executable, "-m", "flows.train", "-m", "capture=folder",
+                          f"capture.path={tmp_path / 'a'},{tmp_path / 'b'}", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stderr[-3000:]
+    for job, name in enumerate("ab"):
+        assert f"error: job {job} (capture=folder capture.path={tmp_path / name}): capture=folder: " \
+               f"{tmp_path / name}: no such capture folder" in run.stderr, run.stderr
+    assert "2 job(s) of the sweep failed" in run.stderr and "Traceback" not in run.stderr
+
+
 @pytest.mark.parametrize("kind, cls", [("capture", FolderCapture), ("video", FolderVideo)])
 def test_plugins_conform_and_their_yaml_holds_the_defaults(kind, cls):
     from registry.testing import check_contract, check_options
