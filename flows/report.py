@@ -67,6 +67,13 @@ def write_video(frames: np.ndarray, path: Path, fps: float = 20) -> Path:
 
 
 # -- the end of a run -------------------------------------------------------------------------------
+NODE_KEYS = "nodes.json"  # per node, the cache keys a run used (a list for per-scene nodes)
+
+
+def node_keys(refs: dict) -> dict[str, list[str]]:
+    return {node: [r.key for r in (ref if isinstance(ref, list) else [ref])] for node, ref in refs.items()}
+
+
 def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     import mlflow
     from hydra.core.hydra_config import HydraConfig
@@ -136,6 +143,7 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
             for i, e in enumerate(result.episodes):
                 f.write(f"| {i} | {e.success} | {e.cause or '-'} | {e.steps} |\n")
         mlflow.log_artifact(str(outdir / "episodes.md"))
+        mlflow.log_dict(node_keys(refs), NODE_KEYS)  # what this run used: flows.cache gc keeps these
         run_id = run.info.run_id
 
     hits = sum(s["hits"] for s in summary.values())
