@@ -8,20 +8,18 @@ depth map) and raises an ``InputError`` naming the file and the problem, before 
 """
 from __future__ import annotations
 
-import hashlib
-
-import json
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from plugins.common.folder_files import (digest_files, find_one, first_line, input_error, integer, number,
+                                         read_mapping, read_rgb, scene_name)
 from registry.artifacts import RGBD, Camera, Capture, StereoPair
 from registry.contracts import CapturePlugin
-from registry.options import ConfigError, InputError, check
+from registry.options import ConfigError, check
 
 STAGE = "capture=folder"
 # the layout (docs/capture-folder.md); flows.export and video=folder use the same names
@@ -32,73 +30,6 @@ DEPTH_EXTS = (".npy", ".npz", ".png")
 STEREO_LEFT, STEREO_RIGHT = "stereo/left.png", "stereo/right.png"
 TRUTH = "truth.pkl"
 
-
-def digest_files(folder: Path, skip: tuple[str, ...] = ()) -> str:
-    """SHA-256 over every file under ``folder`` but the subfolders ``skip`` (relative names and contents):
-    the cache key's view of the inputs, the same wherever the folder is moved."""
-    h = hashlib.sha256()
-    files = sorted(p for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else []
-    for f in (f for f in files if f.relative_to(folder).parts[0] not in skip):
-        h.update(str(f.relative_to(folder)).encode() + b"\0")
-        with open(f, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-    return h.hexdigest()
-
-
-def scene_name(i: int) -> str:
-    """The file stem of scene ``i`` (rgb/000.png, depth/000.npy, videos/000.mp4)."""
-    return f"{i:03d}"
-
-
-def input_error(stage: str, path: Path | str, problem: str) -> InputError:
-    return InputError(f"{stage}: {path}: {problem}")
-
-
-def first_line(e: BaseException) -> str:
-    mark = getattr(e, "problem_mark", None)  # a YAML error: its problem and where, not its context lines
-    if getattr(e, "problem", None) and mark is not None:
-        return f"{e.problem} (line {mark.line + 1}, column {mark.column + 1})"
-    text = str(e).strip()
-    return text.splitlines()[0] if text else type(e).__name__
-
-
-# -- metadata files (YAML or JSON) -------------------------------------------------------------------------
-def find_one(folder: Path, names: tuple[str, ...], stage: str) -> Path:
-    found = [folder / n for n in names if (folder / n).is_file()]
-    if not found:
-        raise input_error(stage, folder / names[0], f"missing (expected one of {', '.join(names)})")
-    if len(found) > 1:
-        raise input_error(stage, found[0], f"both {found[0].name} and {found[1].name} exist; keep one")
-    return found[0]
-
-
-def read_mapping(path: Path, stage: str) -> dict:
-    """A YAML or JSON file holding one mapping."""
-    try:
-        text = path.read_text()
-        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (OSError, UnicodeDecodeError, ValueError, yaml.YAMLError) as e:
-        raise input_error(stage, path, f"malformed {path.suffix[1:].upper()}: {first_line(e)}") from None
-    if not isinstance(data, dict):
-        raise input_error(stage, path, f"expected a mapping of keys, got {type(data).__name__}")
-    return data
-
-
-def number(data: dict, key: str, path: Path, stage: str, positive: bool = True) -> float:
-    v = data.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise input_error(stage, path, f"'{key}' must be a number, got {v!r}")
-    if positive and v <= 0:
-        raise input_error(stage, path, f"'{key}' must be > 0, got {v!r}")
-    return float(v)
-
-
-def integer(data: dict, key: str, path: Path, stage: str) -> int:
-    v = data.get(key)
-    if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-        raise input_error(stage, path, f"'{key}' must be a positive integer, got {v!r}")
-    return v
 
 
 def read_camera(folder: Path, stage: str = STAGE) -> tuple[Camera, Path]:
@@ -129,21 +60,7 @@ def read_pose(data: dict, path: Path, stage: str) -> np.ndarray | None:
     return T
 
 
-# -- images ------------------------------------------------------------------------------------------------
-def read_rgb(path: Path, stage: str = STAGE) -> np.ndarray:
-    """An 8-bit RGB PNG (an alpha channel is dropped) as H x W x 3 uint8."""
-    import imageio.v3 as iio
-
-    if not path.is_file():
-        raise input_error(stage, path, "missing")
-    try:
-        img = iio.imread(path, plugin="pillow")
-    except (OSError, ValueError, SyntaxError) as e:  # Pillow: truncated data, not an image
-        raise input_error(stage, path, f"cannot read the image (truncated or not a PNG: {first_line(e)})") from None
-    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] not in (3, 4):
-        raise input_error(stage, path, f"expected an 8-bit RGB image, got {img.dtype} of shape {img.shape}")
-    return np.ascontiguousarray(img[..., :3])
-
+# -- depth ------------------------------------------------------------------------------------------------
 
 def depth_file(folder: Path, i: int, stage: str = STAGE) -> Path:
     found = [folder / DEPTH_DIR / f"{scene_name(i)}{ext}" for ext in DEPTH_EXTS]
@@ -274,7 +191,7 @@ def load_capture(folder: Path, task_name: str, png_unit: float = 0.001, truth: b
     scenes = []
     for i in range(count_scenes(folder)):
         rgb_path, depth_path = folder / RGB_DIR / f"{scene_name(i)}.png", depth_file(folder, i)
-        rgb, depth = read_rgb(rgb_path), read_depth(depth_path, png_unit)
+        rgb, depth = read_rgb(rgb_path, STAGE), read_depth(depth_path, png_unit)
         check_size(rgb, camera, rgb_path, "the image", camera_path)
         if depth.shape != rgb.shape[:2]:
             raise input_error(STAGE, depth_path, f"depth is {depth.shape[1]} x {depth.shape[0]} but its image "

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from plugins.capture import folder as capture_folder
-from plugins.capture.folder import first_line, input_error, read_mapping, read_rgb, read_truth, scene_name
+from plugins.capture.folder import read_truth
+from plugins.common.folder_files import digest_files, first_line, input_error, read_mapping, read_rgb, scene_name
 from registry.artifacts import Capture, Prompts, Video
 from registry.contracts import VideoPlugin
 from registry.options import ConfigError, check
@@ -195,7 +196,7 @@ class FolderVideo(VideoPlugin):
         return parent if any((parent / n).is_file() for n in capture_folder.CAMERA) else None
 
     def fingerprint(self) -> str:
-        return capture_folder.digest_files(self.folder())
+        return digest_files(self.folder())
 
     def preflight(self) -> None:
         folder, cap = self.folder(), self.capture_folder()
