@@ -34,18 +34,18 @@ def pick_device(device: str) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def _looks_like_path(name: str) -> bool:
+def looks_like_path(name: str) -> bool:
     """A hub id is ``name`` or ``owner/name``; anything else was meant as a folder."""
     return name.startswith(("/", ".", "~")) or name.count("/") > 1 or "\\" in name
 
 
 def _missing(where: str, key: str, name: str, looked: str) -> InputError:
-    hint = f"download them with `hf download {name}` or set" if not _looks_like_path(name) else "set"
+    hint = f"download them with `hf download {name}` or set" if not looks_like_path(name) else "set"
     return InputError(f"{where}: weights '{name}' are not on this machine (looked in {looked}); "
                       f"{hint} {key}=/path/to/weights")
 
 
-def _cached_snapshot(name: str) -> Path | None:
+def cached_snapshot(name: str) -> Path | None:
     """The hub cache's folder of repo ``name`` (its default revision), or None; offline only."""
     from huggingface_hub import constants, snapshot_download
     from huggingface_hub.errors import HFValidationError
@@ -66,10 +66,10 @@ def weights_dir(name: str, where: str, key: str, model_types: tuple[str, ...]) -
     folder = Path(name).expanduser()
     if folder.is_dir():
         looked = str(folder)
-    elif _looks_like_path(name) or folder.exists():
+    elif looks_like_path(name) or folder.exists():
         raise _missing(where, key, name, str(folder))
     else:
-        folder = _cached_snapshot(name)
+        folder = cached_snapshot(name)
         looked = f"the hub cache {constants.HF_HUB_CACHE}"
         if folder is None:
             raise _missing(where, key, name, looked)

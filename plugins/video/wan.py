@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from plugins.common.hf import cached_snapshot, looks_like_path
 from registry.artifacts import Capture, Prompts, Video
 from registry.contracts import VideoPlugin
 from registry.options import InputError, check
@@ -29,7 +30,6 @@ WAN_NEGATIVE_PROMPT = (
     "残缺的，多余的手指，画得不好的手部，画得不好的脸部，畸形的，毁容的，形态畸形的肢体，手指融合，静止不动的画面，杂乱的背景，"
     "三条腿，背景人很多，倒着走"
 )
-_HUB_ID = re.compile(r"^[\w.-]+/[\w.-]+$")
 TEMPORAL = 4  # Wan's VAE compresses time by 4: a video has 4k + 1 frames
 
 
@@ -41,18 +41,13 @@ def weights_dir(model: str) -> Path:
     """The local folder of ``model`` (a diffusers pipeline folder, or a hub id already in the local
     Hugging Face cache), or InputError with one line saying how to get it. Never downloads."""
     path = Path(model).expanduser()
-    if path.exists() or model.startswith(("/", ".", "~")) or not _HUB_ID.match(model):  # meant as a folder
+    if path.exists() or looks_like_path(model):  # meant as a folder
         if not (path / "model_index.json").is_file():
             raise InputError(f"video.model: no diffusers pipeline at '{model}' (no model_index.json); "
                              "set it to a Wan I2V folder or hub id, e.g. 'hf download "
                              "Wan-AI/Wan2.2-I2V-A14B-Diffusers --local-dir <folder>'")
         return path
-    from huggingface_hub import snapshot_download
-
-    try:
-        path = Path(snapshot_download(model, local_files_only=True))
-    except Exception:  # the hub client's own errors: not cached (or a broken cache); one line, no traceback
-        path = None
+    path = cached_snapshot(model)
     if path is None or not (path / "model_index.json").is_file():
         raise InputError(f"video.model: '{model}' is not in the local Hugging Face cache; fetch it with "
                          f"'hf download {model}' or set video.model to a local folder")
