@@ -23,6 +23,7 @@ from omegaconf import DictConfig
 
 from flows import steps
 from flows.dag import Node, Pipeline, Settings, validate
+from registry import symmetry
 from registry.artifacts import Capture, Demo, FilterVerdict, Mesh, PoseTrack, Prompts, Video
 
 log = logging.getLogger("marionette")
@@ -77,8 +78,12 @@ def track_objects(tracker, interpolator: Video, calibrate, segmenter, mesh, capt
     return track
 
 
-def make_demos(config, tracker: list[PoseTrack], prompter: Prompts) -> list[Demo]:
-    return [steps.make_demo(i, t, prompter.grasp, prompter.target, config, truth=t.truth)
+def make_demos(config, tracker: list[PoseTrack], prompter: Prompts, mesh: dict[str, Mesh]) -> list[Demo]:
+    """One demo per video; a symmetric grasped object's arbitrary turn about its axis is taken out of its
+    poses first (``registry/symmetry.py``)."""
+    axis = symmetry.axis_of(mesh[prompter.grasp]) if prompter.grasp in mesh else None
+    return [steps.make_demo(i, symmetry.canonical_track(t, prompter.grasp, prompter.target, axis), prompter.grasp,
+                            prompter.target, config, truth=t.truth)
             for i, t in enumerate(tracker)]
 
 
@@ -112,7 +117,7 @@ DAG = [
     Node("segmenter", segment_video, kind="segmenter", inputs=("interpolator", "prompter"), per_scene=True),
     Node("tracker", track_objects, kind="tracker",
          inputs=("interpolator", "calibrate", "segmenter", "mesh", "capture"), per_scene=True),
-    Node("demos", make_demos, config="keyframes", inputs=("tracker", "prompter")),
+    Node("demos", make_demos, config="keyframes", inputs=("tracker", "prompter", "mesh")),
     Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "prompter", "task", "mesh")),
     Node("trained", train_policy, kind="policy", inputs=("demos", "filter"), side_file=".pt"),
     Node("evaluate", evaluate_policy, kind="evaluator", uses=("robot", "grasp", "policy", "segmenter", "tracker"),

@@ -3,6 +3,7 @@
 name: trajectory
 max_step_m: 0.06       # per frame at 32 fps; the puppet moves up to ~3.5 cm, a jump is 10-20 cm
 max_step_deg: 20.0
+turn_surface_m: 0.01    # ... a turn counts where it moves the surface this much (a round object's flips do not)
 target_still_m: 0.02   # in the camera frame: a moving camera moves the target too
 near_target_m: 0.05    # ... judged only while the grasped object is farther than this from the target
 min_valid: 0.9         # share of frames the tracker must have ...

@@ -29,6 +29,26 @@ def step_sizes(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return dt, dr
 
 
+def surface_step(Ta: np.ndarray, Tb: np.ndarray, points: np.ndarray) -> float:
+    """How far an object's surface (``points`` in its frame) moves from pose ``Ta`` to ``Tb`` (m): ADD-S,
+    the mean distance from each moved point to the nearest point of the surface before. A turn the
+    surface does not show (a bowl's about its axis) moves it by nothing."""
+    from scipy.spatial import cKDTree
+
+    return float(cKDTree(se3.apply(Ta, points)).query(se3.apply(Tb, points))[0].mean())
+
+
+def frame_gaps(track: PoseTrack, n: int, target: str) -> np.ndarray:
+    """Video frames between a demo's consecutive poses: a demo keeps the frames where both objects are
+    tracked (``flows.steps.make_demo``), so a pose after a stretch the tracker lost comes many frames on."""
+    names = [k for k in track.valid if k != target][:1] + [target]
+    both = np.logical_and.reduce([track.valid[k] for k in names if k in track.valid])
+    frames = np.flatnonzero(both)
+    if len(frames) != n:  # no frame had both (the demo is the whole track)
+        return np.ones(max(n - 1, 0))
+    return np.diff(frames).astype(float)
+
+
 def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float) -> list[str]:
     """Reason per final pose ("" if it agrees with the consensus: the medoid of all final poses)."""
     n = len(finals)
@@ -90,12 +110,14 @@ class Overlap:
 
 
 class TrajectoryFilter(FilterPlugin):
-    version = "3"
+    version = "4"
 
     @dataclass(frozen=True)
     class Options:
         max_step_m: float = 0.06  # per frame at 32 fps; the puppet moves up to ~3.5 cm, a jump is 10-20 cm
-        max_step_deg: float = 20.0
+        max_step_deg: float = 20.0  # ... a turn counts only where it moves the surface (with meshes):
+        turn_surface_m: float = 0.01  # a tracker's flip between the indistinguishable turns of a near-round
+                                      # object moves the surface by millimetres, a real turn of 20 deg by cm
         target_still_m: float = 0.02
         near_target_m: float = 0.05  # ... judged only while the grasped object is farther from the target
         min_valid: float = 0.9  # share of frames the tracker must have
@@ -106,7 +128,7 @@ class TrajectoryFilter(FilterPlugin):
         pass_through_away_m: float = 0.05  # ... while this far from the demo's own end (there they may)
 
         def __post_init__(self):
-            for k in ("max_step_m", "max_step_deg", "target_still_m", "final_tol_m", "final_tol_deg",
+            for k in ("max_step_m", "max_step_deg", "turn_surface_m", "target_still_m", "final_tol_m", "final_tol_deg",
                       "pass_through", "pass_through_away_m", "near_target_m"):
                 check(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)}")
             for k in ("min_valid", "min_valid_end"):
@@ -116,7 +138,8 @@ class TrajectoryFilter(FilterPlugin):
               meshes: dict[str, Mesh] | None) -> FilterVerdict:
         pair = (meshes[prompts.grasp], meshes[prompts.target]) if meshes and prompts.grasp in meshes \
             and prompts.target in meshes else None
-        reasons = [self._single(demo, track, prompts.target, self._apart(track, pair, prompts))
+        points = pair[0].to_trimesh().sample(300, seed=np.random.default_rng(1)) if pair else None
+        reasons = [self._single(demo, track, prompts.target, self._apart(track, pair, prompts), points)
                    for demo, track in zip(demos, tracks)]
         finals = np.stack([d.T_target_grasp[-1] for d in demos])
         for i, r in enumerate(final_pose_outliers(finals, self.opts.final_tol_m, self.opts.final_tol_deg)):
@@ -162,7 +185,8 @@ class TrajectoryFilter(FilterPlugin):
         gap = np.array([tree.query(se3.apply(T, pg))[0].min() for T in rel])
         return gap > self.opts.near_target_m
 
-    def _single(self, demo: Demo, track: PoseTrack, target_name: str, apart: np.ndarray | None = None) -> str:
+    def _single(self, demo: Demo, track: PoseTrack, target_name: str, apart: np.ndarray | None = None,
+                points: np.ndarray | None = None) -> str:
         names = list(track.poses)
         valid = np.mean([track.valid[n].mean() for n in names])
         if valid < self.opts.min_valid:
@@ -170,11 +194,16 @@ class TrajectoryFilter(FilterPlugin):
         tail = min(track.valid[n][-max(len(track.valid[n]) // 5, 1):].mean() for n in names)
         if tail < self.opts.min_valid_end:
             return f"tracking valid in only {tail:.0%} of the last fifth (the object changed?)"
-        dt, dr = step_sizes(demo.T_target_grasp)
+        T = demo.T_target_grasp
+        dt, dr = step_sizes(T)
+        gap = frame_gaps(track, len(T), target_name)  # over a stretch the tracker lost, the object moved on
+        dt, dr = dt / gap, dr / gap
         if dt.max() > self.opts.max_step_m:
             return f"object jumps {dt.max() * 100:.1f} cm in one frame"
-        if dr.max() > self.opts.max_step_deg:
-            return f"object turns {dr.max():.0f} deg in one frame"
+        turns = [k for k in np.flatnonzero(dr > self.opts.max_step_deg)  # with meshes: the turns the surface shows
+                 if points is None or surface_step(T[k], T[k + 1], points) > self.opts.turn_surface_m * gap[k]]
+        if turns:
+            return f"object turns {dr[turns].max():.0f} deg in one frame"
         if target_name not in track.poses:
             raise ValueError(f"filter=trajectory: the track has no target '{target_name}' "
                              f"(it has {', '.join(names)})")

@@ -7,6 +7,9 @@ suppression the seed needs). Per prompt:
 * which blob: on the first frame the largest of its colour; later, the one overlapping the previous
   frame's mask most (temporal consistency: a same-coloured distractor elsewhere is not taken), the
   largest again if none does; blobs close to it join it (an object split by a string or the gripper);
+* no sudden growth: a mask that grows past ``max_growth`` times its recent size in one frame has merged with a
+  same-coloured thing that came into contact (a skin-coloured hand beside an orange cup); it keeps to
+  the pixels of its colour within ``2 px`` of the previous frame's mask until the two part again;
 * shaded sides: the mask grows into connected pixels of the same chromaticity (colour with brightness
   divided out), down to a low brightness, so the dark side of an object under a directional light is
   kept although its palette name is "black" or "brown".
@@ -67,7 +70,7 @@ def grow_shaded(mask: np.ndarray, chroma: np.ndarray, bright: np.ndarray, tol: f
 
 
 class ColorSegmenter(SegmenterPlugin):
-    version = "2"
+    version = "3"
 
     @dataclass(frozen=True)
     class Options:
@@ -77,9 +80,14 @@ class ColorSegmenter(SegmenterPlugin):
         shade_tol: float = 0.04  # chromaticity distance within which a darker pixel is the same surface
         shade_floor: float = 40.0  # brightness (r + g + b) below which a pixel is shadow, not object
         track: bool = True  # later frames keep to the blob that overlaps the previous frame's mask
+        max_growth: float = 1.6  # area over the median of the last frames' past which the mask has merged
+        growth_window: int = 16  # frames that median is taken over (0: no growth check)
+        motion_px: int = 6  # ... while merged, the mask keeps within this of its last mask before
 
         def __post_init__(self):
-            for k in ("min_area", "join_px", "close_px", "shade_tol", "shade_floor"):
+            check(self.max_growth > 1.0, "max_growth", f"must be > 1, got {self.max_growth}")
+            for k in ("min_area", "join_px", "close_px", "shade_tol", "shade_floor", "growth_window",
+                      "motion_px"):
                 check(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
 
     def segment(self, video: Video, prompts: list[str]) -> Masks:
@@ -91,6 +99,8 @@ class ColorSegmenter(SegmenterPlugin):
         index = np.zeros((T, H, W), dtype=np.uint8)
         scores = np.zeros((T, len(prompts)), dtype=np.float32)
         kernel = np.ones((2 * o.close_px + 1,) * 2, np.uint8)
+        areas = np.zeros((T, len(prompts)))
+        merged: dict[int, tuple[np.ndarray, float]] = {}  # prompt -> (where it may be, its size before)
         for t in range(T):
             names = name_pixels(frames[t])
             chroma, bright = chromaticity(frames[t]) if o.shade_tol > 0 else (None, None)
@@ -103,5 +113,28 @@ class ColorSegmenter(SegmenterPlugin):
                 mask, scores[t, i] = _main_blob(raw & free, o.min_area, o.join_px, prev)
                 if o.shade_tol > 0 and chromatic[i] and mask.any():  # a grey's shade is the table's grey
                     mask = grow_shaded(mask, chroma, bright, o.shade_tol, o.shade_floor, free)
+                if prev is not None and o.growth_window and prev.any():
+                    mask = self._no_sudden_growth(mask, prev, areas[max(t - o.growth_window, 0):t, i],
+                                                  merged, i)
                 index[t][mask] = i + 1
+                areas[t, i] = mask.sum()
         return Masks(labels=list(prompts), index=index, scores=scores)
+
+    def _no_sudden_growth(self, mask: np.ndarray, prev: np.ndarray, recent: np.ndarray, anchor: dict,
+                          i: int) -> np.ndarray:
+        """Past ``max_growth`` times its size before, in one frame, the mask has merged with something of its colour:
+        it keeps to the pixels within ``motion_px`` of its last mask before the merge, until it is back
+        under that size (the last frames' median area is the size; it is held while merged)."""
+        o = self.opts
+        if i not in anchor:
+            # sudden: an object coming out from behind another grows over frames, a merge in one
+            if not len(recent) or mask.sum() <= o.max_growth * max(np.median(recent), prev.sum()):
+                return mask
+            k = 2 * o.motion_px + 1
+            anchor[i] = (cv2.dilate(prev.astype(np.uint8), np.ones((k, k), np.uint8)) > 0,
+                         float(np.median(recent)))
+        near, size = anchor[i]
+        if mask.sum() <= o.max_growth * size:
+            del anchor[i]
+            return mask
+        return mask & near

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from plugins.sim.replay import mesh_offset
-from registry import se3
+from registry import se3, symmetry
 from registry.artifacts import Mesh, Prompts, Video
 from registry.sealed import TruthRead
 
@@ -37,9 +37,20 @@ class TruthObserver:
             T = mesh_offset(meshes.get(name))
             self.offset[role] = np.eye(4) if T is None else T
         self.errors: list[float] = []
+        self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
 
     def pose(self, role: str, guess: np.ndarray | None = None) -> np.ndarray:
-        """T_world_mesh of ``role`` ("grasp" or "target") now (``guess``: where it should be; unused)."""
+        """T_world_mesh of ``role`` ("grasp" or "target") now; ``guess``: where it should be. A symmetric
+        grasped object's turn about its axis is written as the demonstrations write it (canonical in the
+        target's pose), so the policy sees what it learned from."""
+        T = self.seen(role, guess)
+        if role != "grasp" or self.axis is None:
+            return T
+        T_world_target = self.pose("target")
+        return T_world_target @ symmetry.canonical(se3.inv(T_world_target) @ T, self.axis)
+
+    def seen(self, role: str, guess: np.ndarray | None = None) -> np.ndarray:
+        """The observed pose, in the observer's own terms (here: the simulator's; ``guess`` unused)."""
         return self.world.pose(role) @ self.offset[role]
 
 
@@ -52,6 +63,7 @@ class CameraObserver(TruthObserver):
             super().__init__(world, meshes, prompts)
         except TruthRead:  # check_truth: sealed, so no metric
             self.world, self.offset, self.errors = world, None, []
+            self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
         self.segmenter, self.prompts, self.near_px = segmenter, prompts, near_px
         self.camera = world.camera
         self.names = {"grasp": prompts.grasp, "target": prompts.target}
@@ -59,7 +71,7 @@ class CameraObserver(TruthObserver):
         self.prior = {"target": meshes[prompts.target].T_cam_mesh, "grasp": None}
         self.target: np.ndarray | None = None
 
-    def pose(self, role: str, guess: np.ndarray | None = None) -> np.ndarray:
+    def seen(self, role: str, guess: np.ndarray | None = None) -> np.ndarray:
         """As seen now; ``guess`` (world) is where the robot expects it (held: moved with the hand), the
         tracker's first starting point."""
         if role == "target" and self.target is not None:
@@ -76,7 +88,7 @@ class CameraObserver(TruthObserver):
             raise TrackLost(f"{self.names[role]}: confidence {conf:.2f}")
         T_world = self.camera.T_world_cam @ T
         if self.offset is not None:
-            truth = super().pose(role)
+            truth = super().seen(role)
             self.errors.append(float(np.linalg.norm(T_world[:3, 3] - truth[:3, 3])))
         if role == "target":
             self.target = T_world

@@ -1,6 +1,8 @@
 """segmenter=color against a same-named distractor: in pour, the skin-coloured hand over the strings is
 named "orange", as the teacup is; the mask must stay on the teacup."""
 
+import numpy as np
+
 from plugins.common.palette import PALETTE, name_pixels
 from plugins.segmenter.color import ColorSegmenter
 from plugins.segmenter.sim import truth_masks
@@ -22,3 +24,14 @@ def test_the_hand_is_seen_and_not_taken_for_the_orange_teacup(scene_of):
     assert q["mask_iou_hand"] > 0.95, q
     cup_true = true.of(cup)[-1]
     assert (masks.of(cup)[-1] & ~cup_true).sum() < 0.1 * cup_true.sum()
+
+
+def test_the_teacup_mask_does_not_take_in_the_hand_that_touches_it(scene_of):
+    """Where the hand comes down beside the cup, the two orange blobs become one; the mask must not grow
+    into the hand (it did: the cup's IoU fell to ~0.1 for the rest of the video)."""
+    task, cap, prompts, _ = scene_of("pour")
+    video = SimVideo(failure_rate=0.0, hand_rate=1.0, n_frames=81, fps=16).generate(cap, 0, prompts, task, seed=0)
+    true = truth_masks(video, prompts.objects).of(prompts.target)
+    masks = ColorSegmenter().segment(video, prompts.objects).of(prompts.target)
+    iou = (masks & true).sum((1, 2)) / np.maximum((masks | true).sum((1, 2)), 1)
+    assert iou.mean() > 0.85 and np.percentile(iou, 10) > 0.6, np.round(iou[::5], 2)

@@ -84,3 +84,19 @@ def test_the_target_may_shift_only_while_the_object_is_at_it():
     demos = [steps.make_demo(0, t, "g", "t", {}) for t in tracks]
     v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, meshes)
     assert v.keep == [True, True, True, False] and "target moves" in v.reasons[3], v.reasons
+
+
+def test_a_stretch_the_tracker_lost_is_not_a_jump_but_a_teleport_is():
+    """A demo keeps the frames where both objects are tracked: after 20 lost frames the object is 20 cm
+    on, which is 1 cm per frame, not a jump. The same 20 cm between two tracked frames is one."""
+    n = 120
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, 0, 3] = np.linspace(0.6, 0.0, n)  # 5 mm per frame
+    lost = np.ones(n, bool)
+    lost[40:60] = False
+    teleport = T.copy()
+    teleport[60:, 0, 3] -= 0.2
+    tracks = [_track(T, np.ones(n, bool)), _track(T, np.ones(n, bool)), _track(T, lost), _track(teleport, np.ones(n, bool))]
+    demos = [steps.make_demo(0, t, "g", "t", {}) for t in tracks]
+    v = TrajectoryFilter(min_valid=0.8, final_tol_m=0.5).judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, None)
+    assert v.keep == [True, True, True, False] and "jumps 20.5 cm" in v.reasons[3], v.reasons
