@@ -74,9 +74,29 @@ class Video:
 
 @dataclass
 class DepthVideo:
+    """Depth per frame. Pickled (the cache, a copy) as float16: a third of float32's size once
+    compressed, a relative error under 0.05%, well under the calibrated depth's own error (~0.3% AbsRel,
+    ``python -m flows.bench_storage``); float32 again when loaded."""
+
     depth: np.ndarray  # T x H x W float32
     kind: str  # "metric" (metres) or "relative_disparity" (affine-invariant, larger = nearer)
     truth: dict[str, Any] | None = None
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        d = np.asarray(self.depth)
+        if d.dtype == np.float32 and d.size and np.abs(d).max() < FLOAT16_MAX:
+            state["depth"] = d.astype(np.float16)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        d = state.get("depth")
+        if isinstance(d, np.ndarray) and d.dtype == np.float16:
+            state = {**state, "depth": d.astype(np.float32)}
+        self.__dict__.update(state)
+
+
+FLOAT16_MAX = 6.0e4  # depth stored as float16 only below this (its largest finite value is 65504)
 
 
 @dataclass
