@@ -144,3 +144,12 @@ def canonical_track(track, grasp: str, target: str, axis: Axis | None):
     rel = np.linalg.inv(T_cam_target0)[None] @ track.poses[grasp]
     poses = {**track.poses, grasp: T_cam_target0[None] @ canonical(rel, axis)}
     return dataclasses.replace(track, poses=poses)
+
+
+def surface_distance(Ta: np.ndarray, Tb: np.ndarray, points: np.ndarray) -> float:
+    """How far an object's surface (``points`` in its frame) is at pose ``Tb`` from where it is at ``Ta``
+    (m): ADD-S, the mean distance from each point at ``Tb`` to the nearest point at ``Ta``. A turn the
+    surface does not show (a bowl's about its axis) counts for nothing, a real move in full."""
+    pa = points @ Ta[:3, :3].T + Ta[:3, 3]
+    pb = points @ Tb[:3, :3].T + Tb[:3, 3]
+    return float(cKDTree(pa).query(pb)[0].mean())

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from registry import se3
+from registry import se3, symmetry
 from registry.artifacts import Demo, FilterVerdict, Mesh, PoseTrack, Prompts
 from registry.contracts import FilterPlugin
 from registry.options import check
@@ -27,15 +27,6 @@ def step_sizes(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     cos = (np.einsum("tij,tij->t", R[:-1], R[1:]) - 1) / 2
     dr = np.degrees(np.arccos(np.clip(cos, -1, 1)))
     return dt, dr
-
-
-def surface_step(Ta: np.ndarray, Tb: np.ndarray, points: np.ndarray) -> float:
-    """How far an object's surface (``points`` in its frame) moves from pose ``Ta`` to ``Tb`` (m): ADD-S,
-    the mean distance from each moved point to the nearest point of the surface before. A turn the
-    surface does not show (a bowl's about its axis) moves it by nothing."""
-    from scipy.spatial import cKDTree
-
-    return float(cKDTree(se3.apply(Ta, points)).query(se3.apply(Tb, points))[0].mean())
 
 
 def frame_gaps(track: PoseTrack, n: int, target: str) -> np.ndarray:
@@ -201,7 +192,7 @@ class TrajectoryFilter(FilterPlugin):
         if dt.max() > self.opts.max_step_m:
             return f"object jumps {dt.max() * 100:.1f} cm in one frame"
         turns = [k for k in np.flatnonzero(dr > self.opts.max_step_deg)  # with meshes: the turns the surface shows
-                 if points is None or surface_step(T[k], T[k + 1], points) > self.opts.turn_surface_m * gap[k]]
+                 if points is None or symmetry.surface_distance(T[k], T[k + 1], points) > self.opts.turn_surface_m * gap[k]]
         if turns:
             return f"object turns {dr[turns].max():.0f} deg in one frame"
         if target_name not in track.poses:

@@ -26,7 +26,7 @@ from plugins.sim.planning import PREGRASP, choose_grasp, plan_open_loop, still_p
 from plugins.sim.recorder import Recorder
 from plugins.sim.observe import TrackLost, TruthObserver
 from plugins.sim.success import success
-from registry import se3
+from registry import se3, symmetry
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
 from registry.options import check
@@ -71,10 +71,17 @@ def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next
 
 
 def holding(handle: RobotHandle, seen: TruthObserver, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
-    """The object is still where the grasp put it in the hand (no slip, not dropped). Judged on the
-    position: a tracker's turn of a near-symmetric object about its axis is not a slip."""
-    T = se3.inv(handle.ee_pose()) @ seen.pose("grasp", guess=handle.ee_pose() @ T_ee_obj)
-    dt, dr = se3.distance(T, T_ee_obj)
+    """The object is still where the grasp put it in the hand (no slip, not dropped). Judged on its
+    surface: its centre and its ADD-S (where the hand says it is against where it is seen), so a
+    tracker's flip between turns of a near-round object that look alike is not a slip; without a
+    surface, on the position and a turn of under 45 deg."""
+    expected = handle.ee_pose() @ T_ee_obj
+    T = seen.pose("grasp", guess=expected)
+    if getattr(seen, "surface", None) is not None:
+        centre = seen.surface.mean(axis=0)
+        shift = np.linalg.norm(se3.apply(expected, centre[None]) - se3.apply(T, centre[None]))
+        return shift < tol and symmetry.surface_distance(expected, T, seen.surface) < tol
+    dt, dr = se3.distance(se3.inv(handle.ee_pose()) @ T, T_ee_obj)
     return dt < tol and np.degrees(dr) < 45.0
 
 

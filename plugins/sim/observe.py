@@ -23,6 +23,13 @@ from registry.artifacts import Mesh, Prompts, Video
 from registry.sealed import TruthRead
 
 
+def surface_points(mesh: Mesh | None, n: int = 300) -> np.ndarray | None:
+    """Points on the grasped object's mesh, for judging where its surface is (the slip check)."""
+    if mesh is None or len(mesh.faces) == 0:
+        return None
+    return np.asarray(mesh.to_trimesh().sample(n, seed=np.random.default_rng(0)))
+
+
 class TrackLost(Exception):
     """The tracker cannot find the object; the episode fails with cause ``track_lost``."""
 
@@ -38,6 +45,7 @@ class TruthObserver:
             self.offset[role] = np.eye(4) if T is None else T
         self.errors: list[float] = []
         self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
+        self.surface = surface_points(meshes.get(prompts.grasp))
 
     def pose(self, role: str, guess: np.ndarray | None = None) -> np.ndarray:
         """T_world_mesh of ``role`` ("grasp" or "target") now; ``guess``: where it should be. A symmetric
@@ -64,6 +72,7 @@ class CameraObserver(TruthObserver):
         except TruthRead:  # check_truth: sealed, so no metric
             self.world, self.offset, self.errors = world, None, []
             self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
+            self.surface = surface_points(meshes.get(prompts.grasp))
         self.segmenter, self.prompts, self.near_px = segmenter, prompts, near_px
         self.camera = world.camera
         self.names = {"grasp": prompts.grasp, "target": prompts.target}
