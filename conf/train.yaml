@@ -16,10 +16,11 @@ defaults:
   - grasp: antipodal
   - evaluator: sim
   - oracle: none                # an ablation preset: one real stage swapped for its oracle (conf/oracle)
+  - runner: local               # where the nodes run: threads here (local) or a Dask cluster's processes (dask)
   - _self_
 
 state_dir: ${oc.env:MARIONETTE_HOME,.marionette}   # cache and artifacts; a fresh directory is a cold start
-workers: 2                     # nodes run at once (threads of Prefect's task runner)
+workers: 2                     # nodes run at once: threads (runner=local), local Dask worker processes (runner=dask)
 check_truth: false             # true: any plugin but the sim stand-ins that reads a truth field fails the run
 interpolation_factor: 2        # 16 -> 32 fps
 calibrate:
@@ -45,6 +46,8 @@ hydra:
   callbacks:
     failed_jobs:                 # a job failing on bad input does not stop the sweep; it ends with exit 2
       _target_: flows.sweep.FailedJobs
+    sweep_state:                 # the MLflow parent run and one Prefect server, made before any job starts
+      _target_: flows.sweep.SweepState
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${task.name}-${robot.label}
   sweep:

@@ -8,6 +8,7 @@ leaves a half-written entry and a rerun resumes from what was finished.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -96,13 +97,36 @@ def _key_fn(context, parameters) -> str:
     return parameters["key"]
 
 
-def _run_node(node: str, key: str, compute: Callable[[], tuple[Any, dict]], store_root: str) -> dict:
-    """Compute, store the artifact, and hand Prefect a small JSON record (time, quality metrics)."""
-    t0 = time.perf_counter()
-    obj, metrics = compute()
-    seconds = time.perf_counter() - t0
-    ArtifactStore(store_root).put(node, key, obj)
+def _run_node(node: str, key: str, compute: Callable[[], tuple[Any, dict]], store_root: str,
+              side_file: str | None = None) -> dict:
+    """Compute, store the artifact, and hand Prefect a small JSON record (time, quality metrics). Under
+    the entry's lock: another run in the same directory computing it now is waited for, and its
+    artifact taken (without its quality metrics, which that run logs), not computed a second time."""
+    store = ArtifactStore(store_root)
+    with entry_lock(Path(store_root), node, key):
+        if store.has(node, key, side_file):
+            return {"node": node, "key": key, "seconds": 0.0, "metrics": {}, "shared": True}
+        t0 = time.perf_counter()
+        obj, metrics = compute()
+        seconds = time.perf_counter() - t0
+        store.put(node, key, obj)
     return {"node": node, "key": key, "seconds": seconds, "metrics": {k: float(v) for k, v in metrics.items()}}
+
+
+@contextlib.contextmanager
+def entry_lock(root: Path, node: str, key: str):
+    """An exclusive lock on one cache entry, across the processes of one machine (``fcntl``); the lock
+    files live beside the artifacts (``locks/``), never among them."""
+    import fcntl
+
+    locks = root.parent / "locks"
+    locks.mkdir(parents=True, exist_ok=True)
+    with open(locks / f"{node}-{key}.lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 @lru_cache(maxsize=None)
@@ -120,7 +144,7 @@ def node_task(node: str, key: str, compute: Callable[[], tuple[Any, dict]], stor
                                     refresh_cache=not store.has(node, key, side_file))
     if side_file:
         store.path(node, key).parent.mkdir(parents=True, exist_ok=True)
-    return task_.submit(node, key, compute, str(store.root), wait_for=wait_for)
+    return task_.submit(node, key, compute, str(store.root), side_file, wait_for=wait_for)
 
 
 # -- ``python -m flows.cache``: what the cache holds, and what no run needs -----------------------------

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from omegaconf import DictConfig
 
 import registry
-from flows import steps
+from flows import runners, steps
 from flows.dag import Node, Settings, kinds
 from flows.preflight import CONF
 from registry.options import ConfigError, InputError, check, parse, plain
@@ -22,7 +22,7 @@ RUN_ERRORS = (InputError, registry.UnknownPlugin, registry.CodeHashError, FileNo
 @dataclass(frozen=True)
 class RunConfig:
     state_dir: str = ".marionette"  # cache and artifacts; a fresh directory is a cold start
-    workers: int = 2  # nodes run at once (threads of Prefect's task runner)
+    workers: int = 2  # nodes run at once: threads (runner=local), the local Dask cluster's processes (runner=dask)
     interpolation_factor: int = 2  # 16 -> 32 fps
     check_truth: bool = False  # any plugin but the sim stand-ins that reads a truth field fails the run
 
@@ -41,6 +41,7 @@ def before_work(cfg: DictConfig, dag: list[Node], settings: Settings) -> dict:
     for kind in kinds(dag):
         registry.check(kind, str(cfg[kind].name))
     parse(RunConfig, {k: plain(cfg[k]) for k in ("state_dir", "workers", "interpolation_factor", "check_truth")}, "train")
+    runners.options(cfg).preflight()  # an option, or a cluster that does not answer
     for section, schema in STEP_CONFIGS.items():
         parse(schema, plain(cfg[section]), section)
     for kind in kinds(dag):
@@ -58,7 +59,7 @@ def before_work(cfg: DictConfig, dag: list[Node], settings: Settings) -> dict:
 
 def quiet_libraries() -> None:
     """Our own lines say what happened; Prefect's run records and HTTP chatter stay out of the console."""
-    for name in ("prefect", "httpx", "httpcore", "alembic", "mlflow", "urllib3", "trimesh", "OpenGL"):
+    for name in ("prefect", "httpx", "httpcore", "alembic", "mlflow", "urllib3", "trimesh", "OpenGL", "distributed"):
         logging.getLogger(name).setLevel(logging.CRITICAL if name == "prefect" else logging.WARNING)
     # "Still processing items" while a failed run's events drain at exit
     logging.getLogger("EventsWorker").setLevel(logging.ERROR)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import inspect
 import threading
+import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -104,6 +105,10 @@ class Ref:
             self._obj = obj
         return obj
 
+    def __getstate__(self) -> dict:
+        # sent to a worker process without what this process has read: the worker reads the shared store
+        return {**self.__dict__, "_obj": None}
+
 
 @dataclass
 class Param:
@@ -127,6 +132,14 @@ class Settings:
         self.cfg = cfg
         self._plugins: dict[str, Any] = {}
         self._lock = threading.Lock()
+        self._token = uuid.uuid4().hex
+
+    def __reduce__(self):
+        # in a worker process: the config (resolved here, where ``oc.env`` means this run's environment)
+        # and one Settings per run and process, so that each worker builds a run's plugins once
+        from omegaconf import OmegaConf
+
+        return _settings_in_worker, (self._token, OmegaConf.to_container(self.cfg, resolve=True))
 
     def name(self, kind: str) -> str:
         return str(self.cfg[kind].name)
@@ -151,6 +164,23 @@ class Settings:
         return plain(self.cfg[section])
 
 
+_WORKER_SETTINGS: dict[str, Settings] = {}
+
+
+def _settings_in_worker(token: str, cfg: dict) -> Settings:
+    """A worker process's Settings of one run, built on its first job; a third run's replaces the oldest
+    (and lets its plugins go)."""
+    if token not in _WORKER_SETTINGS:
+        from omegaconf import OmegaConf
+
+        while len(_WORKER_SETTINGS) >= 2:  # two runs may share a cluster; older ones' plugins are let go
+            _WORKER_SETTINGS.pop(next(iter(_WORKER_SETTINGS)))
+        settings = Settings(OmegaConf.create(cfg))
+        settings._token = token
+        _WORKER_SETTINGS[token] = settings
+    return _WORKER_SETTINGS[token]
+
+
 def _fingerprint(plugin) -> str:
     """What the plugin reads from disk beyond its options (``Plugin.fingerprint``; "" for a stand-in)."""
     read = getattr(plugin, "fingerprint", None)
@@ -162,12 +192,19 @@ class Pipeline:
 
     def __init__(self, dag: list[Node], store: ArtifactStore, settings: Settings,
                  params: Callable[[int | None], dict], n_scenes: Callable[[dict], int],
-                 measure: Callable[[Node], Callable | None] = lambda node: None, log: NodeLog | None = None):
+                 measure: Callable[[Node], Callable | None] = lambda node: None, log: NodeLog | None = None,
+                 ship: Callable[["Job"], Callable] = lambda job: job):
         self.dag, self.store, self.settings = dag, store, settings
         self.params, self.n_scenes, self.measure = params, n_scenes, measure
         self.log = log or NodeLog()
+        self.ship = ship  # how a job is handed to the task runner (``flows.runners``: for another process)
         self._lock = threading.Lock()
         self._identity: dict[Node, dict] = {}
+
+    def __reduce__(self):
+        # Prefect sends the flow, and so a flow function that holds this, in every task's context to a
+        # worker process, which never runs it: the worker gets a placeholder, not the plugins and locks
+        return _elsewhere, ()
 
     # -- keys ---------------------------------------------------------------------------------------
     def prepare(self) -> "Pipeline":
@@ -235,38 +272,57 @@ class Pipeline:
         key = self.key(node, pending)
         waits = [f.future for v in pending.values() for f in (v if isinstance(v, list) else [v])
                  if isinstance(f, Submitted)]
-        compute = self._compute(node, key, pending)
+        job = Job(node, key, {k: _refs(v) for k, v in pending.items()}, self.settings, self.store,
+                  self.measure(node))
         label = node.name if scene is None else f"{node.name}-{scene}"
-        fut = node_task(node.name, key, compute, self.store, label, waits,
+        fut = node_task(node.name, key, self.ship(job), self.store, label, waits,
                         side_file=node.side_file)
-        return Submitted(node, key, fut, keep=not node.per_scene)
-
-    def _compute(self, node: Node, key: str, pending: dict[str, Any]) -> Callable[[], tuple[Any, dict]]:
-        def compute():
-            args = {k: ([self.result(x).load() for x in v] if isinstance(v, list) else self.result(v).load())
-                    for k, v in pending.items()}
-            s = self.settings
-            first = [s.plugin(node.kind)] if node.kind else [s.step_config(node.config)] if node.config else []
-            extra = {"out_path": str(self.store.path(node.name, key, node.side_file))} if node.side_file else {}
-            out = node.call(*first, *[s.plugin(k) for k in node.uses], **args, **extra)
-            measure = self.measure(node)
-            metrics = measure(out, args) if measure else {}
-            return out, metrics
-
-        return compute
+        return Submitted(node, key, fut, Ref(node, key, self.store, keep=not node.per_scene))
 
     def result(self, item):
-        if isinstance(item, Param):
-            return item
-        if isinstance(item, Ref):
+        if isinstance(item, (Param, Ref)):
             return item
         record, hit = item.future_result()  # outside the lock: a worker may wait here
         with self._lock:
-            if item.ref is None:
+            if not item.logged:
                 self.log.add(NodeRecord(item.node.stage, item.key, hit, 0.0 if hit else float(record["seconds"]),
                                         record.get("metrics", {})))
-                item.ref = Ref(item.node, item.key, self.store, record, keep=item.keep)
+                item.ref.record, item.logged = record, True
         return item.ref
+
+
+def _elsewhere() -> None:
+    return None
+
+
+def _refs(item):
+    """What a job reads: a node's output as its Ref (its future is the task's wait), a parameter as is."""
+    if isinstance(item, list):
+        return [_refs(x) for x in item]
+    return item.ref if isinstance(item, Submitted) else item
+
+
+@dataclass
+class Job:
+    """One node run, self-contained: the call, its plugin(s) or config, and its inputs as Refs to the
+    store, so that it runs the same in a thread of this process or in a worker process of a cluster
+    (the task runner has waited for its inputs before it starts)."""
+
+    node: Node
+    key: str
+    inputs: dict[str, Any]  # per input: a Param, a Ref, or a list of Refs (a per-scene input, gathered)
+    settings: Settings
+    store: ArtifactStore
+    measure: Callable | None = None  # quality against the hidden truth (``registry.metric``)
+
+    def __call__(self) -> tuple[Any, dict]:
+        args = {k: ([x.load() for x in v] if isinstance(v, list) else v.load()) for k, v in self.inputs.items()}
+        s, node = self.settings, self.node
+        first = [s.plugin(node.kind)] if node.kind else [s.step_config(node.config)] if node.config else []
+        extra = {"out_path": str(self.store.path(node.name, self.key, node.side_file))} if node.side_file else {}
+        out = node.call(*first, *[s.plugin(k) for k in node.uses], **args, **extra)
+        metrics = self.measure(out, args) if self.measure else {}
+        return out, metrics
 
 
 @dataclass
@@ -274,8 +330,8 @@ class Submitted:
     node: Node
     key: str
     future: Any
-    keep: bool = False
-    ref: Ref | None = None
+    ref: Ref
+    logged: bool = False
 
     def future_result(self) -> tuple[dict, bool]:
         self.future.wait()

@@ -24,3 +24,27 @@ def configure() -> Path:
     os.environ.setdefault("MUJOCO_GL", "egl")
     Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)  # Prefect makes no parents
     return home
+
+
+def start_prefect_api() -> str:
+    """The Prefect API's address: ``PREFECT_API_URL`` if set, else this process's ephemeral server,
+    started now while holding a lock on the Prefect home: two runs started at once in one directory
+    would otherwise both create and migrate its database, and one fails ("no such table"). A later
+    start finds it migrated and waits only for the other's first seconds."""
+    import fcntl
+
+    from prefect.client.orchestration import get_client
+    from prefect.settings import PREFECT_API_URL
+
+    if url := PREFECT_API_URL.value():
+        return url
+    home = Path(os.environ["PREFECT_HOME"])
+    home.mkdir(parents=True, exist_ok=True)
+    with open(home / ".startup.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            with get_client(sync_client=True) as client:  # starts the server and waits until it answers
+                client.api_healthcheck()
+                return str(client.api_url).rstrip("/")
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

@@ -10,7 +10,7 @@ from registry.contracts import KINDS
 from registry.options import did_you_mean
 
 CONF = Path(__file__).resolve().parent.parent / "conf"
-GROUPS_WITHOUT_PLUGIN = ("task", "robot")
+GROUPS_WITHOUT_PLUGIN = ("task", "robot", "runner")
 
 
 class UsageError(ValueError):
@@ -34,11 +34,12 @@ def check_overrides(args: list[str]) -> None:
         raise UsageError(f"malformed override: {first}") from None
     external_conf = any(o.key_or_group.startswith("hydra.searchpath") for o in parsed)
     chosen = {o.key_or_group: str(o.value()) for o in parsed
-              if "." not in o.key_or_group and not o.is_sweep_override() and o.key_or_group in KINDS}
+              if "." not in o.key_or_group and not o.is_sweep_override() and o.key_or_group in (*KINDS, "runner")}
     for o in parsed:
         group = o.key_or_group
         if "." in group and not external_conf and o.is_add() is False and not o.is_force_add():
             _check_option(group, chosen)
+            _check_runner_option(group, chosen)
         if "." in group or group.startswith("hydra") or o.is_delete():
             continue
         values = [str(v) for v in o.sweep_iterator()] if o.is_sweep_override() else [str(o.value())]
@@ -102,6 +103,22 @@ def _check_option(key: str, chosen: dict[str, str]) -> None:
         hint = typing.get_type_hints(schema).get(option)
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         schema = args[0] if args and dataclasses.is_dataclass(args[0]) else hint
+
+
+def _check_runner_option(key: str, chosen: dict[str, str]) -> None:
+    """``runner.adress=...``: not an option of the chosen runner (``flows.runners``)."""
+    import dataclasses
+
+    from flows.runners import RUNNERS
+
+    group, option, *_ = key.split(".") + [""]
+    name = chosen.get("runner") or default_choice("runner")
+    if group != "runner" or option == "name" or name not in RUNNERS:
+        return
+    fields = [f.name for f in dataclasses.fields(RUNNERS[name])]
+    if option not in fields:
+        raise UsageError(f"runner.{option}: not an option of runner '{name}'{did_you_mean(option, fields)} "
+                         f"(options: {', '.join(fields) or 'none'})")
 
 
 def main_guard(argv: list[str] | None = None) -> None:

@@ -98,7 +98,7 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     tags = {"task": cfg.task.name, "robot": result.robot, "marionette.commit": tracking.code_commit()}
     parent = None
     if str(hydra_cfg.mode) == "RunMode.MULTIRUN":
-        parent = tracking.parent_run(exp_id, str(hydra_cfg.sweep.dir), f"sweep {Path(hydra_cfg.sweep.dir).name}")
+        parent = tracking.parent_run(exp_id, str(hydra_cfg.sweep.dir), tracking.sweep_run_name(str(hydra_cfg.sweep.dir)))
         tags["mlflow.parentRunId"] = parent
     run_name = f"{cfg.task.name}-{result.robot}-{hydra_cfg.job.num if parent else 'run'}"
     with mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=tags) as run:
@@ -108,6 +108,8 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
         params.update(tracking.flatten(OmegaConf.to_container(cfg.eval, resolve=True), "eval."))
         params.update(tracking.flatten(OmegaConf.to_container(cfg.keyframes, resolve=True), "keyframes."))
         params["task"] = cfg.task.name
+        params.update(tracking.flatten(OmegaConf.to_container(cfg.runner, resolve=True), "runner."))
+        params["workers"] = cfg.workers
         tracking.log_params(params)
         metrics = {"success_rate": result.success_rate, f"success_rate.{result.robot}": result.success_rate,
                    "demos_kept": sum(verdict.keep), "demos_rejected": len(verdict.keep) - sum(verdict.keep),

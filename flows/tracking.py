@@ -62,6 +62,12 @@ def parent_run(experiment_id: str, sweep_dir: str, name: str) -> str:
     return run.info.run_id
 
 
+def sweep_run_name(sweep_dir: str) -> str:
+    from pathlib import Path
+
+    return f"sweep {Path(sweep_dir).name}"
+
+
 def log_params(params: dict[str, Any]) -> None:
     items = {k: (str(v)[:500] if v is not None else "null") for k, v in params.items()}
     keys = sorted(items)

@@ -14,9 +14,11 @@ cannot read an input its key does not contain::
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import hydra
 from omegaconf import DictConfig
@@ -138,37 +140,49 @@ def steps_eval(cfg: DictConfig) -> dict:
     return {"episodes": int(cfg.eval.episodes), "seed": int(cfg.eval.seed), "record_video": bool(cfg.eval.record_video)}
 
 
-def run(cfg: DictConfig) -> dict:
-    """Check everything that can be checked, then run the DAG as one Prefect flow."""
+def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | None = None) -> dict:
+    """Check everything that can be checked, then run the DAG (or a prefix of it: ``flows.bench_scale``)
+    as one Prefect flow on the configured runner (``flows.runners``). ``clock`` is told "scenes" when the
+    per-scene stage starts (every node before it has finished) and "end" when the last node has (before
+    the runner shuts down)."""
     from flows.env import configure
 
+    if "prefect" not in sys.modules:  # Prefect reads its home once, when imported: ``state_dir=`` moves it too
+        os.environ.setdefault("MARIONETTE_HOME", str(Path(str(cfg.state_dir)).absolute()))
     configure()
     from prefect import flow
-    from prefect.task_runners import ThreadPoolTaskRunner
 
-    from flows import checks
+    from flows import checks, runners
     from flows.cache import ArtifactStore, NodeLog
 
     settings = Settings(cfg)
-    task = checks.before_work(cfg, DAG, settings)
+    task = checks.before_work(cfg, dag, settings)
+    runner = runners.options(cfg)
     store = ArtifactStore(Path(cfg.state_dir).absolute() / "artifacts")
     nodes = NodeLog()
     t0 = time.perf_counter()
 
     import registry
 
-    pipeline = Pipeline(DAG, store, settings, params(cfg, task),
-                        n_scenes=lambda refs: len(refs["capture"].load().scenes),
-                        measure=lambda node: registry.metric(node.name), log=nodes).prepare()
-    for node in DAG:  # metric entry points loaded here too, not in the workers
+    tick = clock or (lambda event: None)
+
+    def n_scenes(refs) -> int:
+        tick("scenes")
+        return len(refs["capture"].load().scenes)
+
+    pipeline = Pipeline(dag, store, settings, params(cfg, task), n_scenes=n_scenes,
+                        measure=lambda node: registry.metric(node.name), log=nodes, ship=runner.ship).prepare()
+    for node in dag:  # metric entry points loaded here, before any worker thread (a worker process: with its job)
         registry.metric(node.name)
 
     def dag_flow():
-        return pipeline.run()
+        refs = pipeline.run()
+        tick("end")
+        return refs
 
-    runner = flow(name=f"marionette-{cfg.task.name}", log_prints=False,
-                  task_runner=ThreadPoolTaskRunner(max_workers=int(cfg.workers)))(dag_flow)
-    refs = runner()
+    with runner.session():
+        refs = flow(name=f"marionette-{cfg.task.name}", log_prints=False,
+                    task_runner=runner.task_runner(int(cfg.workers)))(dag_flow)()
     return {"refs": refs, "nodes": nodes, "seconds": time.perf_counter() - t0, "task": task}
 
 
@@ -193,4 +207,8 @@ if __name__ == "__main__":
     from flows.preflight import main_guard
 
     main_guard()
-    main()
+    # the importable module's main, not this ``__main__`` copy's: worker processes (runner=dask,
+    # hydra/launcher=joblib) then find the DAG's calls by name (the cache keys are the same either way)
+    from flows import train
+
+    train.main()

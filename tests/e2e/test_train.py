@@ -168,3 +168,49 @@ def test_bad_command_lines_fail_with_one_line(workdir, args, expect):
     assert out.returncode == 2
     lines = [ln for ln in out.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and expect in lines[0], out.stderr
+
+
+def _content(node: str, path: Path):
+    """What an artifact says, without what may differ between runs: wall times."""
+    import joblib
+
+    def scrub(x):
+        if isinstance(x, dict):
+            return {k: scrub(v) for k, v in x.items() if "seconds" not in k}
+        if isinstance(x, (list, tuple)):
+            return [scrub(v) for v in x]
+        if hasattr(x, "__dict__") and not isinstance(x, type):
+            return (type(x).__name__, scrub(vars(x)))
+        return x
+
+    return joblib.hash(scrub(joblib.load(path)))
+
+
+def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_killed_and_resumed_run(workdir):
+    """Concurrency and determinism: two runs of one config started at once in one fresh directory both
+    finish (they share its Prefect database, cache and MLflow store), and give the same key and the same
+    contents for every node as the first directory's run (which was killed mid-way and resumed), the
+    same checkpoint weights and so the same outcome for every episode."""
+    import torch
+
+    root, env = workdir
+    fresh = root / "fresh"
+    fresh.mkdir()
+    env2 = {**env, "MARIONETTE_HOME": str(fresh / ".marionette")}
+    procs = [subprocess.Popen([sys.executable, "-m", "flows.train", *TINY], cwd=fresh, env=env2,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=1200) for p in procs]
+    for p, (out, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-4000:]
+        assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/2\)", out)
+    first, second = root / ".marionette" / "artifacts", fresh / ".marionette" / "artifacts"
+    entries = sorted(second.glob("*/*.joblib"))
+    assert len({p.parent.name for p in entries}) >= 10
+    for p in entries:
+        twin = first / p.parent.name / p.name
+        assert twin.exists(), f"{p.parent.name}: key {p.stem} not in the first directory (a key that depends on the path?)"
+        assert _content(p.parent.name, p) == _content(p.parent.name, twin), f"{p.parent.name} differs"
+    for pt in second.glob("trained/*.pt"):
+        a, b = (torch.load(f, map_location="cpu", weights_only=True)["state_dict"]
+                for f in (pt, first / "trained" / pt.name))
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), "checkpoint weights differ"

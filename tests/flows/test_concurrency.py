@@ -1,0 +1,38 @@
+"""Two runs in one directory that need the same cache entry at once: one computes it, the other waits
+for it and takes its artifact."""
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+from flows.cache import ArtifactStore, _run_node
+
+
+def _compute_slowly(log: str):
+    def compute():
+        with open(log, "a") as f:
+            f.write("computed\n")
+        time.sleep(1.0)
+        return {"value": 42}, {"quality": 1.0}
+
+    return compute
+
+
+def _one_run(root: str, log: str, out: str) -> None:
+    record = _run_node("depth", "k1", _compute_slowly(log), root)
+    Path(out).write_text(repr(sorted(record)) + ("shared" if record.get("shared") else ""))
+
+
+def test_an_entry_two_processes_need_at_once_is_computed_once(tmp_path):
+    root, log = str(tmp_path / "artifacts"), str(tmp_path / "log.txt")
+    ctx = mp.get_context("fork")
+    procs = [ctx.Process(target=_one_run, args=(root, log, str(tmp_path / f"out{i}"))) for i in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(30)
+        assert p.exitcode == 0
+    assert Path(log).read_text().count("computed") == 1
+    assert ArtifactStore(root).get("depth", "k1") == {"value": 42}
+    shared = [(tmp_path / f"out{i}").read_text().endswith("shared") for i in range(2)]
+    assert sorted(shared) == [False, True]
+    assert not list(Path(root).rglob("*.lock"))  # the locks are kept out of the artifacts
