@@ -117,16 +117,10 @@ def _run_node(node: str, key: str, compute: Callable[[], tuple[Any, dict]], stor
 def entry_lock(root: Path, node: str, key: str):
     """An exclusive lock on one cache entry, across the processes of one machine (``fcntl``); the lock
     files live beside the artifacts (``locks/``), never among them."""
-    import fcntl
+    from flows.env import file_lock
 
-    locks = root.parent / "locks"
-    locks.mkdir(parents=True, exist_ok=True)
-    with open(locks / f"{node}-{key}.lock", "w") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+    with file_lock(root.parent / "locks" / f"{node}-{key}.lock"):
+        yield
 
 
 @lru_cache(maxsize=None)

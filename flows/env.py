@@ -1,6 +1,7 @@
 """Where a run keeps its state, set before Prefect is imported (Prefect reads its settings then)."""
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -26,25 +27,31 @@ def configure() -> Path:
     return home
 
 
+@contextlib.contextmanager
+def file_lock(path: Path):
+    """An exclusive lock across the processes of one machine (``fcntl``), on ``path`` (a small file kept)."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def start_prefect_api() -> str:
     """The Prefect API's address: ``PREFECT_API_URL`` if set, else this process's ephemeral server,
     started now while holding a lock on the Prefect home: two runs started at once in one directory
     would otherwise both create and migrate its database, and one fails ("no such table"). A later
     start finds it migrated and waits only for the other's first seconds."""
-    import fcntl
-
     from prefect.client.orchestration import get_client
     from prefect.settings import PREFECT_API_URL
 
     if url := PREFECT_API_URL.value():
         return url
-    home = Path(os.environ["PREFECT_HOME"])
-    home.mkdir(parents=True, exist_ok=True)
-    with open(home / ".startup.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            with get_client(sync_client=True) as client:  # starts the server and waits until it answers
-                client.api_healthcheck()
-                return str(client.api_url).rstrip("/")
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    with file_lock(Path(os.environ["PREFECT_HOME"]) / ".startup.lock"):
+        with get_client(sync_client=True) as client:  # starts the server and waits until it answers
+            client.api_healthcheck()
+            return str(client.api_url).rstrip("/")

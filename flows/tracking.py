@@ -44,9 +44,17 @@ def code_commit() -> str:
 
 
 def setup(tracking_uri: str, experiment: str) -> str:
-    """Point MLflow at the store and create it now, in this (parent) process, before any workers."""
+    """Point MLflow at the store and create it now, in this (parent) process, before any workers; a
+    SQLite store under a lock (two runs started at once would both create and migrate it)."""
+    import contextlib
+    from pathlib import Path
+
+    from flows.env import file_lock
+
     mlflow.set_tracking_uri(tracking_uri)
-    exp = mlflow.set_experiment(experiment)
+    db = tracking_uri.removeprefix("sqlite:///") if tracking_uri.startswith("sqlite:///") else None
+    with file_lock(Path(db + ".lock")) if db else contextlib.nullcontext():
+        exp = mlflow.set_experiment(experiment)
     return exp.experiment_id
 
 

@@ -58,8 +58,12 @@ SCRIPT = textwrap.dedent('''
 
 def _run(tmp_path, name, runner):
     state = tmp_path / name
+    # the script imports Prefect before ``configure``: the settings it would set, set here (a busy
+    # machine takes over Prefect's default 20 s to start its server)
     env = {**os.environ, "MARIONETTE_HOME": str(state), "PREFECT_HOME": str(state / "p"),
-           "PREFECT_LOCAL_STORAGE_PATH": str(state / "p" / "results"), "MUJOCO_GL": "egl"}
+           "PREFECT_LOCAL_STORAGE_PATH": str(state / "p" / "results"), "MUJOCO_GL": "egl",
+           "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "180", "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
+    (state / "p").mkdir(parents=True, exist_ok=True)
     env.pop("PREFECT_API_URL", None)
     script = tmp_path / "toy_runner.py"  # a file: calls are keyed by their source
     script.write_text(SCRIPT)
