@@ -9,6 +9,7 @@ leaves a half-written entry and a rerun resumes from what was finished.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -25,6 +26,9 @@ def node_key(node: str, identity: dict, inputs: dict[str, Any]) -> str:
     return joblib.hash({"node": node, "identity": identity, "inputs": inputs})
 
 
+RECORD = ".record.json"  # beside an artifact: its node run's time and quality metrics
+
+
 class ArtifactStore:
     """Artifacts as files under ``root/<node>/<key>.joblib`` (compressed, written atomically)."""
 
@@ -38,11 +42,23 @@ class ArtifactStore:
         """The entry is complete: its artifact and the side file its node writes (a checkpoint)."""
         return self.path(node, key).exists() and (side_file is None or self.path(node, key, side_file).exists())
 
-    def put(self, node: str, key: str, obj: Any) -> Path:
+    def put(self, node: str, key: str, obj: Any, record: dict | None = None) -> Path:
+        """The artifact, and beside it (first) its record: the quality metrics a later run that finds
+        the artifact without Prefect's record of it reports."""
         final = self.path(node, key)
+        if record is not None:
+            with atomic_path(self.path(node, key, RECORD)) as tmp:
+                Path(tmp).write_text(json.dumps(record))
         with atomic_path(final) as tmp:
             joblib.dump(obj, tmp, compress=("zlib", 1))
         return final
+
+    def record(self, node: str, key: str) -> dict:
+        """The stored record of an entry ({"metrics": {}} if it has none)."""
+        try:
+            return json.loads(self.path(node, key, RECORD).read_text())
+        except (OSError, ValueError):
+            return {"metrics": {}}
 
     def get(self, node: str, key: str) -> Any:
         return joblib.load(self.path(node, key))
@@ -105,12 +121,13 @@ def _run_node(node: str, key: str, compute: Callable[[], tuple[Any, dict]], stor
     store = ArtifactStore(store_root)
     with entry_lock(Path(store_root), node, key):
         if store.has(node, key, side_file):
-            return {"node": node, "key": key, "seconds": 0.0, "metrics": {}, "shared": True}
+            return {**store.record(node, key), "node": node, "key": key, "seconds": 0.0, "shared": True}
         t0 = time.perf_counter()
         obj, metrics = compute()
         seconds = time.perf_counter() - t0
-        store.put(node, key, obj)
-    return {"node": node, "key": key, "seconds": seconds, "metrics": {k: float(v) for k, v in metrics.items()}}
+        record = {"node": node, "key": key, "seconds": seconds, "metrics": {k: float(v) for k, v in metrics.items()}}
+        store.put(node, key, obj, record)
+    return record
 
 
 @contextlib.contextmanager

@@ -338,4 +338,7 @@ class Submitted:
         state = self.future.state
         if state.is_failed() or state.is_crashed():
             state.result()  # re-raises the node's own exception
-        return state.result(), state.name == "Cached"
+        record = state.result()
+        # "shared": the artifact was there when the node ran (another run in this directory made it, or
+        # Prefect's own record of it is gone): a hit as much as Prefect's
+        return record, state.name == "Cached" or bool(record.get("shared"))

@@ -19,7 +19,7 @@ def _compute_slowly(log: str):
 
 def _one_run(root: str, log: str, out: str) -> None:
     record = _run_node("depth", "k1", _compute_slowly(log), root)
-    Path(out).write_text(repr(sorted(record)) + ("shared" if record.get("shared") else ""))
+    Path(out).write_text(repr(record["metrics"]) + ("shared" if record.get("shared") else ""))
 
 
 def test_an_entry_two_processes_need_at_once_is_computed_once(tmp_path):
@@ -35,4 +35,6 @@ def test_an_entry_two_processes_need_at_once_is_computed_once(tmp_path):
     assert ArtifactStore(root).get("depth", "k1") == {"value": 42}
     shared = [(tmp_path / f"out{i}").read_text().endswith("shared") for i in range(2)]
     assert sorted(shared) == [False, True]
+    # the run that waited reports the quality metrics the other measured (from the entry's record)
+    assert all("'quality': 1.0" in (tmp_path / f"out{i}").read_text() for i in range(2))
     assert not list(Path(root).rglob("*.lock"))  # the locks are kept out of the artifacts
