@@ -69,7 +69,7 @@ def find_axis(vertices: np.ndarray, faces: np.ndarray, tol: float = 0.003, rel_t
     size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     limit = max(tol, rel_tol * size)
     best: Axis | None = None
-    evals, vecs = np.linalg.eigh(np.cov((points - centre).T))
+    _, vecs = np.linalg.eigh(np.cov((points - centre).T))
     for k in range(3):  # every principal axis is a candidate; the refined best decides
         d0 = vecs[:, k]
         # the direction as two angles off d0 and the point as two offsets across it: 4 parameters

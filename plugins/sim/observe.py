@@ -39,13 +39,14 @@ class TruthObserver:
 
     def __init__(self, world, meshes: dict[str, Mesh], prompts: Prompts):
         self.world = world
+        self.errors: list[float] = []
+        # from the meshes alone, so set before the offsets (which read the truth and may be sealed)
+        self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
+        self.surface = surface_points(meshes.get(prompts.grasp))
         self.offset = {}
         for role, name in (("grasp", prompts.grasp), ("target", prompts.target)):
             T = mesh_offset(meshes.get(name))
             self.offset[role] = np.eye(4) if T is None else T
-        self.errors: list[float] = []
-        self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
-        self.surface = surface_points(meshes.get(prompts.grasp))
 
     def pose(self, role: str, guess: np.ndarray | None = None) -> np.ndarray:
         """T_world_mesh of ``role`` ("grasp" or "target") now; ``guess``: where it should be. A symmetric
@@ -70,9 +71,7 @@ class CameraObserver(TruthObserver):
         try:  # the offsets: for the track-error metric only, never for a decision
             super().__init__(world, meshes, prompts)
         except TruthRead:  # check_truth: sealed, so no metric
-            self.world, self.offset, self.errors = world, None, []
-            self.axis = symmetry.axis_of(meshes[prompts.grasp]) if prompts.grasp in meshes else None
-            self.surface = surface_points(meshes.get(prompts.grasp))
+            self.offset = None
         self.segmenter, self.prompts, self.near_px = segmenter, prompts, near_px
         self.camera = world.camera
         self.names = {"grasp": prompts.grasp, "target": prompts.target}
