@@ -28,15 +28,20 @@ def configure() -> Path:
 
 
 @contextlib.contextmanager
-def file_lock(path: Path):
-    """An exclusive lock across the processes of one machine (``fcntl``), on ``path`` (a small file kept)."""
+def file_lock(path: Path, block: bool = True):
+    """An exclusive lock across the processes of one machine (``fcntl``), on ``path`` (a small file kept).
+    With ``block=False`` it yields whether the lock was free (and so taken) instead of waiting."""
     import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
         try:
-            yield
+            fcntl.flock(f, fcntl.LOCK_EX | (0 if block else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
 

@@ -159,6 +159,8 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
     task = checks.before_work(cfg, dag, settings)
     runner = runners.options(cfg)
     store = ArtifactStore(Path(cfg.state_dir).absolute() / "artifacts")
+    if n := store.remove_orphans():
+        log.info("cache: removed %d half-written files of an interrupted run", n)
     nodes = NodeLog()
     t0 = time.perf_counter()
 

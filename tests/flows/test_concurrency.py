@@ -38,3 +38,30 @@ def test_an_entry_two_processes_need_at_once_is_computed_once(tmp_path):
     # the run that waited reports the quality metrics the other measured (from the entry's record)
     assert all("'quality': 1.0" in (tmp_path / f"out{i}").read_text() for i in range(2))
     assert not list(Path(root).rglob("*.lock"))  # the locks are kept out of the artifacts
+
+
+def _hold_lock(root: str, key: str, ready, release) -> None:
+    from flows.cache import entry_lock
+
+    with entry_lock(Path(root), "depth", key):
+        ready.set()
+        release.wait(30)
+
+
+def test_a_killed_writers_temporary_file_is_removed_but_not_a_live_writers(tmp_path):
+    root = tmp_path / "artifacts"
+    (root / "depth").mkdir(parents=True)
+    dead, live = root / "depth" / ".k1.joblib.abc123.tmp", root / "depth" / ".k2.joblib.def456.tmp"
+    dead.write_bytes(b"half"), live.write_bytes(b"half")
+    ctx = mp.get_context("fork")
+    ready, release = ctx.Event(), ctx.Event()
+    holder = ctx.Process(target=_hold_lock, args=(str(root), "k2", ready, release))
+    holder.start()
+    assert ready.wait(10)
+    try:
+        assert ArtifactStore(root).remove_orphans() == 1
+        assert not dead.exists() and live.exists()
+    finally:
+        release.set()
+        holder.join(10)
+    assert ArtifactStore(root).remove_orphans() == 1 and not live.exists()

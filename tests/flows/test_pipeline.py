@@ -1,6 +1,7 @@
 """A toy DAG on the real machinery (Prefect, the artifact store), in a fresh state directory: a cold run
-computes every node, a rerun none, a deleted side file (a checkpoint) reruns its node only, and a
-per-scene node gets its own scene's input while a gathering node gets the list."""
+computes every node, a rerun none, a deleted side file (a checkpoint) reruns its node only, so do a
+truncated side file and an artifact with one byte changed, and a per-scene node gets its own scene's
+input while a gathering node gets the list."""
 import json
 import os
 import subprocess
@@ -44,7 +45,8 @@ SCRIPT = textwrap.dedent('''
     print(json.dumps({"read": refs["read"].load(), "made": [r.load() for r in refs["made"]],
                       "hits": {r.node: r.hit for r in log.records if r.node != "made"},
                       "made_hits": sum(r.hit for r in log.records if r.node == "made"),
-                      "side": str(store.path("written", refs["written"].key, ".txt"))}))
+                      "side": str(store.path("written", refs["written"].key, ".txt")),
+                      "made_files": [str(store.path("made", r.key)) for r in refs["made"]]}))
 ''')
 
 
@@ -70,3 +72,18 @@ def test_toy_dag_caches_and_side_files_are_part_of_the_entry(tmp_path):
     assert third["hits"] == {"filter": False, "read": True}  # the same key downstream: not recomputed
     assert third["read"] == "30" and third["made_hits"] == 3
     assert os.path.exists(third["side"])
+
+
+def test_a_truncated_or_corrupt_file_in_the_cache_is_computed_again_not_loaded(tmp_path):
+    cold = _run(tmp_path)
+    with open(cold["side"], "r+b") as f:  # a checkpoint cut short (a full disk, a copy interrupted)
+        f.truncate(1)
+    blob = bytearray(open(cold["made_files"][1], "rb").read())
+    blob[len(blob) // 2] ^= 0xFF  # one byte changed, the size kept
+    open(cold["made_files"][1], "wb").write(bytes(blob))
+    again = _run(tmp_path)
+    assert again["made_hits"] == 2 and again["hits"] == {"filter": False, "read": True}
+    assert again["made"] == [0, 10, 20] and again["read"] == "30"
+    assert open(cold["side"]).read() == "30"
+    third = _run(tmp_path)  # and what was written again is trusted again
+    assert third["made_hits"] == 3 and all(third["hits"].values())
