@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 import joblib
 
+from flows import faults
 from registry.files import atomic_path
 
 
@@ -85,6 +86,7 @@ class ArtifactStore:
         final = self.path(node, key)
         with atomic_path(final) as tmp:
             joblib.dump(obj, tmp, compress=("zlib", 1))
+            faults.reached("written", node, key)
             written = {ARTIFACT: Path(tmp), **({side_file: self.path(node, key, side_file)} if side_file else {})}
             files = {s: {"bytes": p.stat().st_size, "sha256": digest(p)} for s, p in written.items()}
             with atomic_path(self.path(node, key, RECORD)) as rec:
@@ -172,11 +174,13 @@ def _run_node(node: str, key: str, compute: Callable[[], tuple[Any, dict]], stor
     with entry_lock(Path(store_root), node, key):
         if store.has(node, key, side_file):
             return {**store.record(node, key), "node": node, "key": key, "seconds": 0.0, "shared": True}
+        faults.reached("start", node, key)
         t0 = time.perf_counter()
         obj, metrics = compute()
         seconds = time.perf_counter() - t0
         record = {"node": node, "key": key, "seconds": seconds, "metrics": {k: float(v) for k, v in metrics.items()}}
         store.put(node, key, obj, record, side_file)
+        faults.reached("stored", node, key)
     return record
 
 

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from flows import faults
+
 
 log = logging.getLogger("marionette")
 
@@ -111,6 +113,7 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
         params.update(tracking.flatten(OmegaConf.to_container(cfg.runner, resolve=True), "runner."))
         params["workers"] = cfg.workers
         tracking.log_params(params)
+        faults.reached("report", "mlflow")  # the fault harness's last point: the MLflow run half logged
         metrics = {"success_rate": result.success_rate, f"success_rate.{result.robot}": result.success_rate,
                    "demos_kept": sum(verdict.keep), "demos_rejected": len(verdict.keep) - sum(verdict.keep),
                    "wall_seconds": out["seconds"]}

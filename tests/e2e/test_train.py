@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-TINY = ["task=place", "robot=panda", "capture.n_scenes=4", "eval.episodes=2", "evaluator.max_steps=25",
-        "policy.train_steps=300", "policy.warmup_steps=50", "policy.batch_size=32", "video.failure_rate=0.0",
-        "eval.record_video=true"]
+from flows.faults import SMALL, artifact_content
+
+TINY = [*SMALL, "eval.record_video=true"]  # the fault harness's small config
 
 
 def _extra_plugin(root: Path) -> Path:
@@ -170,22 +170,6 @@ def test_bad_command_lines_fail_with_one_line(workdir, args, expect):
     assert len(lines) == 1 and expect in lines[0], out.stderr
 
 
-def _content(node: str, path: Path):
-    """What an artifact says, without what may differ between runs: wall times."""
-    import joblib
-
-    def scrub(x):
-        if isinstance(x, dict):
-            return {k: scrub(v) for k, v in x.items() if "seconds" not in k}
-        if isinstance(x, (list, tuple)):
-            return [scrub(v) for v in x]
-        if hasattr(x, "__dict__") and not isinstance(x, type):
-            return (type(x).__name__, scrub(vars(x)))
-        return x
-
-    return joblib.hash(scrub(joblib.load(path)))
-
-
 def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_killed_and_resumed_run(workdir):
     """Concurrency and determinism: two runs of one config started at once in one fresh directory both
     finish (they share its Prefect database, cache and MLflow store), and give the same key and the same
@@ -209,7 +193,7 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
     for p in entries:
         twin = first / p.parent.name / p.name
         assert twin.exists(), f"{p.parent.name}: key {p.stem} not in the first directory (a key that depends on the path?)"
-        assert _content(p.parent.name, p) == _content(p.parent.name, twin), f"{p.parent.name} differs"
+        assert artifact_content(p) == artifact_content(twin), f"{p.parent.name} differs"
     for pt in second.glob("trained/*.pt"):
         a, b = (torch.load(f, map_location="cpu", weights_only=True)["state_dict"]
                 for f in (pt, first / "trained" / pt.name))
