@@ -1,8 +1,15 @@
-"""Closed-loop use of a trained SPOT policy: EMA weights, DDIM sampling, one episode at a time."""
+"""Closed-loop use of a trained SPOT policy: EMA weights, DDIM sampling, one episode at a time.
+
+One call (encoder, every step's FiLM parameters, the ten DDIM steps with diffusers' own scheduler step,
+the progress head) is traced once into a frozen TorchScript graph (``Sampler``): at batch 1 the network
+is small enough that Python's and the dispatcher's per-layer overhead was most of a call's time."""
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import torch
+from torch import nn
 
 from plugins.policy import checkpoint
 from plugins.policy.dataset import align_hemisphere
@@ -10,6 +17,36 @@ from plugins.policy.net import POSE_DIM, SpotNet, inference_scheduler
 from plugins.policy.normalizer import PoseNormalizer
 from registry.contracts import PolicyRunner
 from registry.se3 import from_pose7, to_pose7
+
+
+class Sampler(nn.Module):
+    """Normalised observation (1 x n_obs x 7) and initial noise (1 x H x 7) -> denoised actions, progress
+    logit: the whole of one prediction, the scheduler's timesteps fixed."""
+
+    def __init__(self, net: SpotNet, scheduler, timesteps: list[int]):
+        super().__init__()
+        self.net, self.scheduler, self.timesteps = net, scheduler, timesteps
+        self.register_buffer("t", torch.as_tensor(timesteps))
+
+    def forward(self, obs_n: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        feat = self.net.encode(obs_n)
+        # FiLM parameters of all DDIM steps in one batched pass, then one trunk pass per step
+        films = self.net.unet.condition(self.t, feat.expand(len(self.timesteps), -1))
+        x = noise
+        for i, t in enumerate(self.timesteps):
+            out = self.net.unet.denoise(x, [f[i:i + 1] for f in films])
+            x = self.scheduler.step(out, t, x).prev_sample
+        return x, self.net.progress_logit(feat)
+
+    def compiled(self, n_obs_steps: int, horizon: int) -> torch.jit.ScriptModule:
+        """Traced at this horizon and frozen (the weights folded in as constants)."""
+        for p in self.parameters():
+            p.requires_grad_(False)
+        example = (torch.zeros(1, n_obs_steps, POSE_DIM, device=self.t.device),
+                   torch.zeros(1, horizon, POSE_DIM, device=self.t.device))
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)  # shapes and timesteps are fixed here
+            return torch.jit.freeze(torch.jit.trace(self.eval(), example, check_trace=False))
 
 
 class SpotRunner(PolicyRunner):
@@ -27,7 +64,8 @@ class SpotRunner(PolicyRunner):
         self.horizon, self.n_obs_steps = int(horizon), int(n_obs_steps)
         self.scheduler = scheduler  # DDIM, its timesteps set
         self.timesteps = [int(t) for t in self.scheduler.timesteps]
-        self._t = torch.as_tensor(self.timesteps, device=self.device)
+        self.sampler = Sampler(self.net, self.scheduler, self.timesteps).to(self.device)
+        self._compiled = self.sampler.compiled(self.n_obs_steps, self.horizon)
         self.reset(seed)
 
     @classmethod
@@ -59,13 +97,7 @@ class SpotRunner(PolicyRunner):
         in the hemisphere of the observation's)."""
         obs = self._obs(T_target_grasp)
         obs_n = torch.as_tensor(self.normalizer.normalize(obs)[None], dtype=torch.float32, device=self.device)
-        feat = self.net.encode(obs_n)
-        x = torch.randn((1, self.horizon, POSE_DIM), generator=self.generator, device=self.device)
-        # FiLM parameters of all DDIM steps in one batched pass, then one trunk pass per step
-        films = self.net.unet.condition(self._t, feat.expand(len(self.timesteps), -1))
-        for i, t in enumerate(self.timesteps):
-            out = self.net.unet.denoise(x, [f[i:i + 1] for f in films])
-            x = self.scheduler.step(out, t, x).prev_sample
+        noise = torch.randn((1, self.horizon, POSE_DIM), generator=self.generator, device=self.device)
+        x, logit = self._compiled(obs_n, noise)
         actions = self.normalizer.unnormalize(x[0].double().cpu().numpy())
-        progress = float(torch.sigmoid(self.net.progress_logit(feat))[0])
-        return actions, progress
+        return actions, float(torch.sigmoid(logit)[0])
