@@ -12,18 +12,27 @@ _HUES = {"red": 0, "orange": 14, "yellow": 28, "green": 60, "blue": 110, "purple
 _CHROMATIC = list(_HUES)
 
 
+def _nearest_hue_names() -> np.ndarray:
+    """Palette index of the nearest chromatic name for each of OpenCV's 180 hues (circular distance;
+    ties to the first name), looked up per pixel instead of measured per pixel and name."""
+    hue = np.arange(180)[:, None]
+    d = np.abs(hue - np.array([_HUES[c] for c in _CHROMATIC]))
+    d = np.minimum(d, 180 - d)
+    return np.array([PALETTE.index(c) for c in _CHROMATIC], dtype=np.int8)[np.argmin(d, axis=-1)]
+
+
+_HUE_NAMES = _nearest_hue_names()
+
+
 def name_pixels(rgb: np.ndarray, min_sat: int = 70, dark: int = 45) -> np.ndarray:
     """Palette index of every pixel (H x W int8, index into ``PALETTE``).
 
     Dark pixels are black, unsaturated ones white or gray by value; the rest take the nearest hue,
     with dim oranges and reds named brown.
     """
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).astype(np.int16)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
     h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-    centres = np.array([_HUES[c] for c in _CHROMATIC])
-    d = np.abs(h[..., None] - centres)
-    d = np.minimum(d, 180 - d)
-    out = np.array([PALETTE.index(c) for c in _CHROMATIC], dtype=np.int8)[np.argmin(d, axis=-1)]
+    out = _HUE_NAMES[h]
     brown = ((out == PALETTE.index("orange")) | (out == PALETTE.index("red"))) & (v < 110)
     out[brown] = PALETTE.index("brown")
     grey = s < min_sat

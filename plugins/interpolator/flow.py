@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
@@ -21,18 +23,23 @@ PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPT
            "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}
 
 
+@lru_cache(maxsize=4)
+def _pixel_grid(h: int, w: int) -> np.ndarray:
+    """H x W x 2 pixel coordinates (x, y), float32: made once per image size."""
+    return np.dstack(np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)))
+
+
 def warp(image: np.ndarray, flow: np.ndarray) -> np.ndarray:
     """``image`` sampled at ``x + flow(x)`` (backward warping)."""
-    h, w = flow.shape[:2]
-    gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    return cv2.remap(image, gx + flow[..., 0], gy + flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(image, _pixel_grid(*flow.shape[:2]) + flow, None, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
 
 
 def consistency(f_ab: np.ndarray, f_ba: np.ndarray, sigma: float) -> np.ndarray:
     """Per pixel of a, how well the flow there comes back (1: a round trip to b and back ends at the start)."""
-    back = warp(f_ba, f_ab)
-    err = np.linalg.norm(f_ab + back, axis=-1)
-    return np.exp(-(err / sigma) ** 2).astype(np.float32)
+    round_trip = f_ab + warp(f_ba, f_ab)
+    err = cv2.magnitude(round_trip[..., 0], round_trip[..., 1]) / np.float32(sigma)
+    return cv2.exp(-(err * err))
 
 
 class FlowInterpolator(InterpolatorPlugin):
@@ -40,7 +47,7 @@ class FlowInterpolator(InterpolatorPlugin):
 
     @dataclass(frozen=True)
     class Options:
-        preset: str = "medium"  # DIS preset: ultrafast | fast | medium
+        preset: str = "fast"  # DIS preset: ultrafast | fast | medium
         consistency_px: float = 1.5  # forward-backward disagreement (px) at which a warp's weight falls to 1/e
 
         def __post_init__(self):
@@ -68,7 +75,6 @@ class FlowInterpolator(InterpolatorPlugin):
     def between(self, a: np.ndarray, b: np.ndarray, f_ab: np.ndarray, f_ba: np.ndarray, s: float) -> np.ndarray:
         f_sa = -(1 - s) * s * f_ab + s * s * f_ba
         f_sb = (1 - s) ** 2 * f_ab - s * (1 - s) * f_ba
-        wa = (1 - s) * warp(consistency(f_ab, f_ba, self.opts.consistency_px), f_sa) + 1e-3
-        wb = s * warp(consistency(f_ba, f_ab, self.opts.consistency_px), f_sb) + 1e-3
-        mix = (wa[..., None] * warp(a, f_sa).astype(np.float32) + wb[..., None] * warp(b, f_sb).astype(np.float32))
-        return np.clip(mix / (wa + wb)[..., None] + 0.5, 0, 255).astype(np.uint8)
+        wa = np.float32(1 - s) * warp(consistency(f_ab, f_ba, self.opts.consistency_px), f_sa) + np.float32(1e-3)
+        wb = np.float32(s) * warp(consistency(f_ba, f_ab, self.opts.consistency_px), f_sb) + np.float32(1e-3)
+        return cv2.blendLinear(warp(a, f_sa), warp(b, f_sb), wa, wb)  # (wa a + wb b) / (wa + wb), rounded
