@@ -1,7 +1,9 @@
 """``python -m flows.bench``: the per-node wall-time table of a run, beside the seed's Table 4.3.
 
 With ``--cold`` it first runs the main job in a fresh directory (a cold start) and then an identical
-rerun (which must be all cache hits), and prints both tables and their wall times.
+rerun (which must be all cache hits), and prints both tables, their wall times, the policy's training
+time and the time of one closed-loop policy step (``policy_step``: the run's checkpoint, batch 1, one
+torch thread, DDIM with its configured steps; traced as the rollout runs it, and eager as before).
 """
 from __future__ import annotations
 
@@ -63,6 +65,38 @@ def run_job(cwd: Path, overrides: list[str]) -> float:
     return time.perf_counter() - t0
 
 
+def policy_step(checkpoint: Path, calls: int = 300) -> dict[str, float]:
+    """Median milliseconds of one prediction from ``checkpoint``: the runner's traced graph, and the same
+    module run eagerly (the runner before it was traced)."""
+    import numpy as np
+    import torch
+
+    from plugins.policy.runner import SpotRunner
+
+    torch.set_num_threads(1)
+    runner = SpotRunner.from_checkpoint(str(checkpoint))
+    obs = torch.zeros(1, runner.n_obs_steps, 7)
+    noise = torch.randn(1, runner.horizon, 7)
+    out = {}
+    pose = np.eye(4)
+    for name, call in (("traced", lambda: runner.predict_pose7(pose)),
+                       ("eager", lambda: runner.sampler(obs, noise))):
+        with torch.inference_mode():
+            for _ in range(20):
+                call()
+            times = []
+            for _ in range(calls):
+                t0 = time.perf_counter()
+                call()
+                times.append(time.perf_counter() - t0)
+        out[name] = 1000 * float(np.median(times))
+    return out
+
+
+def latest_checkpoint(home: Path) -> Path:
+    return max((home / "artifacts" / "trained").glob("*.pt"), key=lambda p: p.stat().st_mtime)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cold", action="store_true", help="run the job cold in a fresh directory, then rerun it")
@@ -77,7 +111,11 @@ def main(argv: list[str] | None = None) -> None:
         warm = run_job(cwd, a.overrides)
         print("\n## cold run\n" + cold_table)
         print("\n## identical rerun\n" + node_table(latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette")))
+        run = latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette")
+        step = policy_step(latest_checkpoint(cwd / ".marionette"))
         print(f"\nprocess wall time: cold {cold:.1f} s, rerun {warm:.1f} s (in {cwd})")
+        print(f"policy training: {run.get('metrics.time.policy', float('nan')):.1f} s; one policy step: "
+              f"{step['traced']:.1f} ms traced ({step['eager']:.1f} ms eager)")
     else:
         print(node_table(latest_run("sqlite:///mlflow.db", "marionette")))
 

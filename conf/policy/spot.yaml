@@ -25,5 +25,6 @@ aug_rot_deg: 5.0            # pose noise on the observation
 aug_trans: 0.001
 seed: 0
 device: cpu
-num_threads: 1              # torch threads for training and rollouts (more oversubscribe 2 cores; 0: leave as is)
+num_threads: 1              # torch threads for rollouts (more oversubscribe 2 cores; 0: leave as is)
+train_threads: 2            # torch threads for training: it runs alone, after the per-scene nodes (0: num_threads)
 progress_bar: true

@@ -45,14 +45,15 @@ class SpotOptions:
     # running
     seed: int = 0
     device: str = "cpu"
-    num_threads: int = 1                # torch threads for training and rollouts (0: leave as is)
+    num_threads: int = 1                # torch threads for rollouts (0: leave as is)
+    train_threads: int = 2              # ... for training, which runs alone after the per-scene nodes (0: num_threads)
     progress_bar: bool = True
 
     def __post_init__(self):
         for key in ("horizon", "n_obs_steps", "kernel_size", "num_train_timesteps", "num_inference_steps",
                     "batch_size", "train_steps"):
             check(getattr(self, key) >= 1, key, f"must be >= 1, got {getattr(self, key)}")
-        for key in ("warmup_steps", "num_threads", "seed"):
+        for key in ("warmup_steps", "num_threads", "train_threads", "seed"):
             check(getattr(self, key) >= 0, key, f"must be >= 0, got {getattr(self, key)}")
         for key in ("encoder_dims", "down_dims"):
             dims = getattr(self, key)

@@ -64,8 +64,8 @@ class SpotPolicy(PolicyPlugin):
         """One sample per demo keyframe (``dataset.build_samples``); saves the EMA weights, the fitted
         normaliser and the options to ``out_path`` (atomically) and returns the training metrics."""
         threads = torch.get_num_threads()
-        if self.opts.num_threads > 0:
-            torch.set_num_threads(self.opts.num_threads)
+        if (n := self.opts.train_threads or self.opts.num_threads) > 0:
+            torch.set_num_threads(n)
         try:
             return self._train(demos, out_path)
         finally:
