@@ -18,6 +18,7 @@ temporary file left, the MLflow database intact and its last run's success rate 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -136,13 +137,24 @@ class Point:
 
 
 def train(cwd: Path, overrides: list[str], fault: str | None = None, timeout: float = 1800) -> int:
+    """One run in ``cwd`` (its output in ``cwd/runs.log``), in a process group of its own: a run killed
+    with SIGKILL leaves Prefect's server process behind (it is the run's child, not killed with it),
+    and the harness kills what is left of the group, as a machine that went down would."""
     cwd.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "MARIONETTE_HOME": str(cwd / ".marionette")}
     env.pop(ENV, None)
     if fault:
         env[ENV] = fault
-    return subprocess.run([sys.executable, "-m", "flows.train", *overrides], cwd=cwd, env=env, timeout=timeout,
-                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True).returncode
+    with open(cwd / "runs.log", "a") as out:
+        out.write(f"\n=== {ENV}={fault or ''}\n")
+        out.flush()
+        proc = subprocess.Popen([sys.executable, "-m", "flows.train", *overrides], cwd=cwd, env=env,
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            return proc.wait(timeout)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
 
 
 def choose(remaining: list[tuple[str, str]], hits: Counter, order: list[str], seconds: dict, rng) -> Point:
@@ -218,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("overrides", nargs="*", default=SMALL, help="the run's config (default: a small place/panda)")
     a = ap.parse_args(argv)
     root = Path(a.dir or tempfile.mkdtemp(prefix="marionette-faults-")).absolute()
-    out = kill_and_resume(root, a.overrides, a.points, a.seed)
+    out = kill_and_resume(root, a.overrides, a.points, a.seed, log=lambda line: print(line, flush=True))
     pts = out["points"]
     by = Counter(p.outcome for p in pts)
     print(f"\n{len(pts)} points over {len(out['kinds'])} node kinds ({', '.join(out['kinds'])}), "
