@@ -198,3 +198,21 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
         a, b = (torch.load(f, map_location="cpu", weights_only=True)["state_dict"]
                 for f in (pt, first / "trained" / pt.name))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), "checkpoint weights differ"
+
+
+def test_the_real_perception_on_dask_workers_gives_the_local_runs_artifacts(workdir):
+    """Determinism across runners with every stage real: the small real-perception run on a local Dask
+    cluster, in a fresh directory, has the keys and the contents of the local runner's run above."""
+    root, env = workdir
+    fresh = root / "dask"
+    fresh.mkdir()
+    env2 = {**env, "MARIONETTE_HOME": str(fresh / ".marionette")}
+    out = _train(fresh, REAL + ["runner=dask"], env2)
+    assert out.returncode == 0, out.stderr[-4000:]
+    first, second = root / ".marionette" / "artifacts", fresh / ".marionette" / "artifacts"
+    entries = sorted(second.glob("*/*.joblib"))
+    assert {"tracker", "mesh", "segmenter", "evaluate"} <= {p.parent.name for p in entries}
+    for p in entries:
+        twin = first / p.parent.name / p.name
+        assert twin.exists(), f"{p.parent.name}: key {p.stem} not made by the local run"
+        assert artifact_content(p) == artifact_content(twin), f"{p.parent.name} differs on dask"

@@ -50,12 +50,12 @@ SCRIPT = textwrap.dedent('''
 ''')
 
 
-def _run(tmp_path):
-    env = {**os.environ, "MARIONETTE_HOME": str(tmp_path / "state"), "PREFECT_HOME": str(tmp_path / "state" / "p"),
-           "PREFECT_LOCAL_STORAGE_PATH": str(tmp_path / "state" / "p" / "results")}
+def _run(tmp_path, state: str = "state"):
+    env = {**os.environ, "MARIONETTE_HOME": str(tmp_path / state), "PREFECT_HOME": str(tmp_path / state / "p"),
+           "PREFECT_LOCAL_STORAGE_PATH": str(tmp_path / state / "p" / "results")}
     script = tmp_path / "toy_dag.py"  # a file: calls are keyed by their source
     script.write_text(SCRIPT)
-    out = subprocess.run([sys.executable, str(script), str(tmp_path / "state")], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / state)], capture_output=True, text=True,
                          env=env, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -87,3 +87,11 @@ def test_a_truncated_or_corrupt_file_in_the_cache_is_computed_again_not_loaded(t
     assert open(cold["side"]).read() == "30"
     third = _run(tmp_path)  # and what was written again is trusted again
     assert third["made_hits"] == 3 and all(third["hits"].values())
+
+
+def test_a_state_directory_moved_elsewhere_is_all_cache_hits(tmp_path):
+    cold = _run(tmp_path)
+    (tmp_path / "state").rename(tmp_path / "moved")
+    again = _run(tmp_path, "moved")
+    assert again["made_hits"] == 3 and all(again["hits"].values())
+    assert again["read"] == cold["read"] == "30" and again["side"].startswith(str(tmp_path / "moved"))
