@@ -11,6 +11,12 @@ sweep (``policy.seed``, on a cache warmed by one job) with Hydra's sequential la
     python -m flows.bench_scale                                   # 4 scenes; local and dask, 1 and 2 workers
     python -m flows.bench_scale --runners dask --workers 1,2,4 capture.n_scenes=8
     python -m flows.bench_scale --multirun
+    python -m flows.bench_scale --single-threaded-nodes           # each node on one core: only the workers parallel
+
+On a 2-core machine a node already uses both cores (Mesa's llvmpipe renders on every core, OpenCV runs
+its own threads), so a second worker has little left to take; ``--single-threaded-nodes`` pins each
+node to one thread (``LP_NUM_THREADS``, ``OPENCV_FOR_THREADS_NUM``, ``OMP_NUM_THREADS``) to measure
+what the runners themselves scale to, as on a machine with more cores than a node uses.
 """
 from __future__ import annotations
 
@@ -57,16 +63,20 @@ def measure(runner: str, workers: int, overrides: list[str]) -> dict:
             "compute_s": sum(r.seconds for r in out["nodes"].records if r.key in scene_keys)}
 
 
+SINGLE_THREADED = {"LP_NUM_THREADS": "1", "OPENCV_FOR_THREADS_NUM": "1", "OMP_NUM_THREADS": "1"}
+
+
 def _fresh_env(home: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PREFECT_", "MARIONETTE_"))}
     return {**env, "MARIONETTE_HOME": str(home / ".marionette"), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 
 
-def _child(runner: str, workers: int, overrides: list[str]) -> dict:
+def _child(runner: str, workers: int, overrides: list[str], single_threaded: bool = False) -> dict:
     home = Path(tempfile.mkdtemp(prefix="marionette-scale-"))
+    env = {**_fresh_env(home), **(SINGLE_THREADED if single_threaded else {})}
     try:
         out = subprocess.run([sys.executable, "-m", "flows.bench_scale", "--measure", f"{runner}:{workers}", "--",
-                              *overrides], cwd=home, env=_fresh_env(home), capture_output=True, text=True)
+                              *overrides], cwd=home, env=env, capture_output=True, text=True)
         if out.returncode != 0:
             raise SystemExit(f"error: runner={runner} workers={workers} failed:\n{out.stderr[-3000:]}")
         return json.loads(out.stdout.strip().splitlines()[-1])
@@ -109,6 +119,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--runners", default="local,dask", help="runners to measure (empty: the multirun only)")
     ap.add_argument("--workers", default="1,2", help="worker counts to measure (the first is the ratios' base)")
     ap.add_argument("--multirun", action="store_true", help="also time a 4-job sweep: sequential vs joblib")
+    ap.add_argument("--single-threaded-nodes", action="store_true",
+                    help="each node on one thread (renderer, OpenCV, OpenMP): the runners' own scaling")
     ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)  # RUNNER:WORKERS, in a child process
     ap.add_argument("overrides", nargs="*", help=f"Hydra overrides (default: {' '.join(SMALL)})")
     a = ap.parse_args(argv)
@@ -129,14 +141,15 @@ def main(argv: list[str] | None = None) -> None:
     for runner in filter(None, a.runners.split(",")):  # --runners= : the multirun only
         base = None
         for w in counts:
-            r = _child(runner, w, overrides)
+            r = _child(runner, w, overrides, a.single_threaded_nodes)
             base = base or r["stage_s"]
             rows.append(f"| {runner} | {w} | {r['stage_s']:.1f} | {base / r['stage_s']:.2f}x | "
                         f"{r['compute_s']:.1f} | {r['run_s']:.1f} |")
             print(rows[-1], file=sys.stderr, flush=True)  # progress: a measurement takes minutes
     if len(rows) > 2:
         print(f"\n## per-scene stage, {r['scenes']} scenes ({' '.join(overrides)}), cold, "
-              f"{os.cpu_count()} cores\n" + "\n".join(rows), flush=True)
+              f"{os.cpu_count()} cores" + (", single-threaded nodes" if a.single_threaded_nodes else "")
+              + "\n" + "\n".join(rows), flush=True)
     if a.multirun:
         print("\n## 4-job multirun (policy.seed=1,2,3,4), warmed cache\n" + "\n".join(multirun(overrides)))
 
