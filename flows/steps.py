@@ -212,12 +212,14 @@ def progress_labels(n_keyframes: int) -> np.ndarray:
 
 
 def make_demo(scene: int, track: PoseTrack, grasp: str, target: str, key_cfg: dict, truth=None) -> Demo:
+    """The frames where both objects are tracked (all of them if none is), their keyframes and progress."""
     T = relative_trajectory(track, grasp, target)
     valid = track.valid[grasp] & track.valid[target]
-    T = T[valid] if valid.any() else T
+    frames = np.flatnonzero(valid) if valid.any() else np.arange(len(T))
+    T = T[frames]
     k = keyframes(T, **key_cfg)
     return Demo(scene=scene, fps=track.fps, T_target_grasp=T, keyframes=k, progress=progress_labels(len(k)),
-                truth=truth)
+                truth=truth, frames=frames)
 
 
 def rotation_deg(Ta: np.ndarray, Tb: np.ndarray) -> float:

@@ -147,6 +147,7 @@ class Demo:
     keyframes: np.ndarray | None = None  # indices into T_target_grasp
     progress: np.ndarray | None = None  # per keyframe, in [0, 1]
     truth: dict[str, Any] | None = None
+    frames: np.ndarray | None = None  # the video frame of each pose (None: pose i is frame i)
 
 
 @dataclass

@@ -29,15 +29,11 @@ def step_sizes(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return dt, dr
 
 
-def frame_gaps(track: PoseTrack, n: int, target: str) -> np.ndarray:
-    """Video frames between a demo's consecutive poses: a demo keeps the frames where both objects are
-    tracked (``flows.steps.make_demo``), so a pose after a stretch the tracker lost comes many frames on."""
-    names = [k for k in track.valid if k != target][:1] + [target]
-    both = np.logical_and.reduce([track.valid[k] for k in names if k in track.valid])
-    frames = np.flatnonzero(both)
-    if len(frames) != n:  # no frame had both (the demo is the whole track)
-        return np.ones(max(n - 1, 0))
-    return np.diff(frames).astype(float)
+def frame_gaps(demo: Demo) -> np.ndarray:
+    """Video frames between a demo's consecutive poses: after a stretch the tracker lost, the next pose
+    comes many frames on (``Demo.frames``)."""
+    n = len(demo.T_target_grasp)
+    return np.diff(demo.frames).astype(float) if demo.frames is not None else np.ones(max(n - 1, 0))
 
 
 def final_pose_outliers(finals: np.ndarray, trans_tol: float, rot_tol_deg: float) -> list[str]:
@@ -187,7 +183,7 @@ class TrajectoryFilter(FilterPlugin):
             return f"tracking valid in only {tail:.0%} of the last fifth (the object changed?)"
         T = demo.T_target_grasp
         dt, dr = step_sizes(T)
-        gap = frame_gaps(track, len(T), target_name)  # over a stretch the tracker lost, the object moved on
+        gap = frame_gaps(demo)  # over a stretch the tracker lost, the object moved on
         dt, dr = dt / gap, dr / gap
         if dt.max() > self.opts.max_step_m:
             return f"object jumps {dt.max() * 100:.1f} cm in one frame"
