@@ -23,9 +23,10 @@ def configure() -> Path:
     os.environ.setdefault("PREFECT_LOGGING_LEVEL", "CRITICAL")
     os.environ.setdefault("PREFECT_LOGGING_TO_API_ENABLED", "false")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    # torch's idle OpenMP threads sleep instead of spinning (read when torch loads): the policy's two
-    # training threads beside another busy process took 10 s a step spinning, 0.67 s passive (1 thread: 0.74 s)
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    # torch's idle OpenMP threads spin briefly, then sleep (read when torch loads): with two training
+    # threads beside another busy process a step took 10 s with the default spin; a short spin keeps
+    # most of the idle machine's gain (a step 199 ms on 1 thread, 129 ms on 2; passive: 202 ms)
+    os.environ.setdefault("GOMP_SPINCOUNT", "10000")
     Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)  # Prefect makes no parents
     return home
 

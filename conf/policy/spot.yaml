@@ -26,5 +26,5 @@ aug_trans: 0.001
 seed: 0
 device: cpu
 num_threads: 1              # torch threads for rollouts (more oversubscribe 2 cores; 0: leave as is)
-train_threads: 2            # torch threads for training: it runs alone, after the per-scene nodes (0: num_threads)
+train_threads: 0            # torch threads for training (0: num_threads); 2 on an idle 2-core machine: 1.5x, beside a busy process: 2x slower
 progress_bar: true

@@ -46,7 +46,7 @@ class SpotOptions:
     seed: int = 0
     device: str = "cpu"
     num_threads: int = 1                # torch threads for rollouts (0: leave as is)
-    train_threads: int = 2              # ... for training, which runs alone after the per-scene nodes (0: num_threads)
+    train_threads: int = 0              # ... for training (0: num_threads); 2 beside another busy process is slower
     progress_bar: bool = True
 
     def __post_init__(self):
