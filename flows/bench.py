@@ -107,14 +107,14 @@ def main(argv: list[str] | None = None) -> None:
         cwd = Path(a.dir or tempfile.mkdtemp(prefix="marionette-bench-")).absolute()
         cwd.mkdir(parents=True, exist_ok=True)
         cold = run_job(cwd, a.overrides)
-        cold_table = node_table(latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette"))
+        cold_run = latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette")
+        cold_table = node_table(cold_run)
         warm = run_job(cwd, a.overrides)
         print("\n## cold run\n" + cold_table)
         print("\n## identical rerun\n" + node_table(latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette")))
-        run = latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette")
         step = policy_step(latest_checkpoint(cwd / ".marionette"))
         print(f"\nprocess wall time: cold {cold:.1f} s, rerun {warm:.1f} s (in {cwd})")
-        print(f"policy training: {run.get('metrics.time.policy', float('nan')):.1f} s; one policy step: "
+        print(f"policy training (cold run): {cold_run.get('metrics.time.policy', float('nan')):.1f} s; one policy step: "
               f"{step['traced']:.1f} ms traced ({step['eager']:.1f} ms eager)")
     else:
         print(node_table(latest_run("sqlite:///mlflow.db", "marionette")))
