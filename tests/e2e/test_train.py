@@ -1,5 +1,6 @@
 """End to end on tiny settings, in a fresh directory: a cold run, an identical rerun (all cache hits),
-a policy-only change, and an out-of-tree plugin selected from the command line."""
+a policy-only change, an out-of-tree plugin selected from the command line, and two runs at once in a
+fresh directory (concurrency and determinism)."""
 import os
 import re
 import subprocess
@@ -11,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from flows.faults import SMALL, artifact_content
+from tests.e2e.conftest import train as _train
 
 TINY = [*SMALL, "eval.record_video=true"]  # the fault harness's small config
 
@@ -55,11 +57,6 @@ def _extra_plugin(root: Path) -> Path:
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
                     "--target", str(target), str(root)], check=True)
     return target
-
-
-def _train(cwd: Path, args: list[str], env: dict) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "flows.train", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=900)
 
 
 @pytest.fixture(scope="module")
@@ -131,45 +128,6 @@ def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
     assert "demos kept: 2/4" in out.stdout and "every_other: odd scene" in out.stdout
 
 
-# the real perception with every truth record sealed (registry/sealed.py): a plugin other than the sim
-# stand-ins (capture, video, depth) that reads the simulator's truth ends the run with exit code 2
-REAL = ["task=place", "robot=panda", "capture.n_scenes=2", "video.n_frames=25", "video.failure_rate=0.0",
-        "eval.episodes=1", "evaluator.max_steps=5", "policy.train_steps=50", "policy.warmup_steps=10",
-        "policy.batch_size=16", "filter=none", "tracker=icp", "mesh=rgbd", "evaluator.observe=camera",
-        "check_truth=true", "eval.record_video=false"]
-
-
-def test_the_real_perception_reads_no_truth(workdir):
-    root, env = workdir
-    out = _train(root, REAL, env)
-    assert out.returncode == 0, out.stderr[-4000:]
-    assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/1\)", out.stdout)
-    oracle = _train(root, REAL + ["evaluator.observe=sim"], env)  # reads the mesh's truth offset: caught
-    assert oracle.returncode == 2 and "read the simulator's hidden record" in oracle.stderr, oracle.stderr[-2000:]
-    assert "Traceback" not in oracle.stderr, oracle.stderr[-4000:]  # a node's bad input is one line, not Prefect's log
-
-
-@pytest.mark.parametrize("args, expect", [
-    (["tracker=icpp"], "unknown tracker plugin 'icpp'"),
-    (["task=plac"], "unknown task 'plac'"),
-    (["policy.seed=="], "malformed override"),
-    (["robot.description=robots/nowhere/arm.urdf"], "robot.description: file not found"),
-    (["policy.horizon=abc"], "policy.horizon: expected an integer"),
-    (["policy.train_steps=0"], "policy.train_steps"),
-    (["eval.episodes=-3"], "eval.episodes: must be >= 1"),
-    (["capture.n_scenes=1"], "capture.n_scenes"),
-    (["task.prompt="], "prompt"),
-    (["+task.succes.xy_tol=0.01"], "succes"),
-    (["grasp.n_sampels=5"], "grasp.n_sampels: not an option of grasp plugin 'antipodal'; did you mean 'n_samples'?"),
-])
-def test_bad_command_lines_fail_with_one_line(workdir, args, expect):
-    root, env = workdir
-    out = _train(root, args, env)
-    assert out.returncode == 2
-    lines = [ln for ln in out.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1 and expect in lines[0], out.stderr
-
-
 def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_killed_and_resumed_run(workdir):
     """Concurrency and determinism: two runs of one config started at once in one fresh directory both
     finish (they share its Prefect database, cache and MLflow store), and give the same key and the same
@@ -198,21 +156,3 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
         a, b = (torch.load(f, map_location="cpu", weights_only=True)["state_dict"]
                 for f in (pt, first / "trained" / pt.name))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), "checkpoint weights differ"
-
-
-def test_the_real_perception_on_dask_workers_gives_the_local_runs_artifacts(workdir):
-    """Determinism across runners with every stage real: the small real-perception run on a local Dask
-    cluster, in a fresh directory, has the keys and the contents of the local runner's run above."""
-    root, env = workdir
-    fresh = root / "dask"
-    fresh.mkdir()
-    env2 = {**env, "MARIONETTE_HOME": str(fresh / ".marionette")}
-    out = _train(fresh, REAL + ["runner=dask"], env2)
-    assert out.returncode == 0, out.stderr[-4000:]
-    first, second = root / ".marionette" / "artifacts", fresh / ".marionette" / "artifacts"
-    entries = sorted(second.glob("*/*.joblib"))
-    assert {"tracker", "mesh", "segmenter", "evaluate"} <= {p.parent.name for p in entries}
-    for p in entries:
-        twin = first / p.parent.name / p.name
-        assert twin.exists(), f"{p.parent.name}: key {p.stem} not made by the local run"
-        assert artifact_content(p) == artifact_content(twin), f"{p.parent.name} differs on dask"
