@@ -13,10 +13,10 @@ sweep (``policy.seed``, on a cache warmed by one job) with Hydra's sequential la
     python -m flows.bench_scale --multirun
     python -m flows.bench_scale --single-threaded-nodes           # each node on one core: only the workers parallel
 
-On a 2-core machine a node already uses both cores (Mesa's llvmpipe renders on every core, OpenCV runs
-its own threads), so a second worker has little left to take; ``--single-threaded-nodes`` pins each
-node to one thread (``LP_NUM_THREADS``, ``OPENCV_FOR_THREADS_NUM``, ``OMP_NUM_THREADS``) to measure
-what the runners themselves scale to, as on a machine with more cores than a node uses.
+``--single-threaded-nodes`` pins each node to one thread (``LP_NUM_THREADS`` for Mesa's llvmpipe,
+``OPENCV_FOR_THREADS_NUM``, ``OMP_NUM_THREADS``), to measure what the runners themselves scale to apart
+from the nodes' own threads. Measured on a quiet 2-core machine at 48825c7 (4 place scenes): local
+1.57x (1.56x single-threaded), dask 1.55x (1.85x single-threaded).
 """
 from __future__ import annotations
 
