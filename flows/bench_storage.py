@@ -1,6 +1,6 @@
 """``python -m flows.bench_storage``: what storing depth as float16 costs and saves, on generated videos.
 
-Per video: the cache entry's size (zlib, as ``flows.cache.ArtifactStore`` writes it) of the depth model's
+Per video: the cache entry's size (zlib, as ``flows.store.ArtifactStore`` writes it) of the depth model's
 output and of the calibrated depth, in float32 and as stored (float16), and the calibrated depth's AbsRel
 against the truth from the float32 and from the stored depth (the error float16 adds, next to the error
 the depth has anyway). ``--state-dir DIR`` prints the cache table of a state directory as well.

@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import registry
-from flows.cache import ArtifactStore, NodeLog, NodeRecord, node_key, node_task
+from flows.cache import NodeLog, NodeRecord, node_key, node_task
+from flows.store import ArtifactStore
 from registry.options import plain
 from registry.sealed import MAY_READ, SealedPlugin
 

@@ -153,7 +153,8 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
     from prefect import flow
 
     from flows import checks, runners
-    from flows.cache import ArtifactStore, NodeLog
+    from flows.cache import NodeLog
+    from flows.store import ArtifactStore
 
     settings = Settings(cfg)
     task = checks.before_work(cfg, dag, settings)

@@ -4,7 +4,8 @@ import multiprocessing as mp
 import time
 from pathlib import Path
 
-from flows.cache import ArtifactStore, _run_node
+from flows.cache import _run_node
+from flows.store import ArtifactStore
 
 
 def _compute_slowly(log: str):
@@ -41,7 +42,7 @@ def test_an_entry_two_processes_need_at_once_is_computed_once(tmp_path):
 
 
 def _hold_lock(root: str, key: str, ready, release) -> None:
-    from flows.cache import entry_lock
+    from flows.store import entry_lock
 
     with entry_lock(Path(root), "depth", key):
         ready.set()

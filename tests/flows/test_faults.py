@@ -10,12 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from flows.cache import ArtifactStore
+from flows.store import ArtifactStore
 from flows.faults import ENV, SMALL, Point, choose, differences, kill_and_resume
 
 RUN_NODE = textwrap.dedent('''
     import json, sys, time
-    from flows.cache import ArtifactStore, _run_node
+    from flows.cache import _run_node
+    from flows.store import ArtifactStore
     root = sys.argv[1]
     removed = ArtifactStore(root).remove_orphans()
     def compute():

@@ -14,7 +14,8 @@ SCRIPT = textwrap.dedent('''
     from flows.env import configure
     configure()
     from prefect import flow
-    from flows.cache import ArtifactStore, NodeLog
+    from flows.cache import NodeLog
+    from flows.store import ArtifactStore
     from flows.dag import Node, Pipeline, validate
 
     class Settings:

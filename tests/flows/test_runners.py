@@ -22,7 +22,8 @@ SCRIPT = textwrap.dedent('''
     from omegaconf import OmegaConf
     from prefect import flow
     from flows import runners
-    from flows.cache import ArtifactStore, NodeLog
+    from flows.cache import NodeLog
+    from flows.store import ArtifactStore
     from flows.dag import Node, Pipeline, Settings, validate
 
     def make(config, scene):

@@ -1,7 +1,7 @@
 """The cache keeps depth as float16: much smaller on disk, float32 again when read, within 0.05%."""
 import numpy as np
 
-from flows.cache import ArtifactStore
+from flows.store import ArtifactStore
 from registry.artifacts import DepthVideo
 
 
