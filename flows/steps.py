@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from registry import se3
-from registry.artifacts import Demo, DepthVideo, FilterVerdict, PoseTrack
+from registry.artifacts import Demo, DepthCalibration, DepthVideo, FilterVerdict, PoseTrack
 from registry.options import InputError, check
 
 
@@ -65,13 +65,14 @@ def kept(demos: list[Demo], verdict: FilterVerdict) -> list[Demo]:
 
 
 def fit_disparity(relative: np.ndarray, metric: np.ndarray, grid: int = 0, trim: float = 0.0
-                  ) -> tuple[np.ndarray, float, int]:
+                  ) -> tuple[np.ndarray, int]:
     """Least squares for ``1 / d_metric = b + s(u, v) * d_relative`` over pixels where both are valid.
 
     ``grid = 0`` is the seed's eq. 3.1 (one scale ``s``); ``grid = n`` lets the scale vary smoothly, as a
     bilinear spline on n x n control points (a monocular model's smooth spatial bias), kept near one scale
     by a small ridge. ``trim`` drops that share of the worst residuals and fits again (flying pixels at
-    edges, anything that changed between the capture and the frame). Returns (scale map, b, pixels)."""
+    edges, anything that changed between the capture and the frame). Returns (the spline's coefficients
+    then b, pixels kept)."""
     valid = (relative > 0) & (metric > 0) & np.isfinite(relative) & np.isfinite(metric)
     n = int(valid.sum())
     if n < 100:
@@ -91,9 +92,13 @@ def fit_disparity(relative: np.ndarray, metric: np.ndarray, grid: int = 0, trim:
         res = np.abs(A @ coef - y)
         if trim > 0:
             keep = res <= np.quantile(res, 1.0 - trim)
+    return coef, int(keep.sum())
+
+
+def scale_map(coef: np.ndarray, grid: int, H: int, W: int) -> np.ndarray:
+    """The fitted scale at every pixel (H x W) from the spline's coefficients."""
     uu, vv = np.meshgrid(np.arange(W), np.arange(H))
-    scale = (spline_basis(uu.ravel(), vv.ravel(), W, H, grid) @ coef[:-1]).reshape(H, W)
-    return scale, float(coef[-1]), int(keep.sum())
+    return (spline_basis(uu.ravel(), vv.ravel(), W, H, grid) @ coef[:-1]).reshape(H, W)
 
 
 def spline_basis(u: np.ndarray, v: np.ndarray, W: int, H: int, n: int) -> np.ndarray:
@@ -119,43 +124,67 @@ def ridge(A: np.ndarray, y: np.ndarray, n_scale: int, lam: float = 1e-3) -> np.n
     return coef
 
 
-def align_to_first(relative: np.ndarray, first: np.ndarray, trim: float) -> np.ndarray:
-    """Frame ``relative`` mapped affinely onto the first frame's relative values (a per-frame model's
-    scale and shift drift), fitted on the pixels that did not change (the worst ``trim`` share dropped)."""
+def align_to_first(relative: np.ndarray, first: np.ndarray, trim: float) -> tuple[float, float]:
+    """The affine map ``alpha * relative + beta`` of a frame onto the first frame's relative values (a
+    per-frame model's scale and shift drift), fitted on the pixels that did not change (the worst ``trim``
+    share dropped). The identity when too few pixels overlap."""
     valid = (relative > 0) & (first > 0)
     if valid.sum() < 100:
-        return relative
+        return 1.0, 0.0
     a, b = relative[valid][::8].astype(np.float64), first[valid][::8].astype(np.float64)
     keep = np.ones(len(a), dtype=bool)
     for _ in range(3):
         (alpha, beta), *_ = np.linalg.lstsq(np.column_stack([a[keep], np.ones(keep.sum())]), b[keep], rcond=None)
         res = np.abs(alpha * a + beta - b)
         keep = res <= np.quantile(res, 1.0 - trim) if trim > 0 else keep
-    return np.where(relative > 0, alpha * relative + beta, 0.0)
+    return float(alpha), float(beta)
 
 
-def calibrate(depth: DepthVideo, reference: np.ndarray, max_depth: float = 5.0, grid: int = 6,
-              trim: float = 0.3) -> tuple[DepthVideo, dict]:
-    """Metric depth for the whole video from a fit on its first frame against the captured depth
-    (eq. 3.1, with a smooth scale map when ``grid`` > 0); every later frame is first aligned to the
-    first on its unchanged pixels. Frame 0 shows the captured scene, so it takes the captured depth where
-    that is valid (what the tracker registers on)."""
+def fit_calibration(depth: DepthVideo, reference: np.ndarray, max_depth: float = 5.0, grid: int = 6,
+                    trim: float = 0.3) -> DepthCalibration:
+    """Eq. 3.1 on the video's first frame against the captured depth (with a smooth scale map when
+    ``grid`` > 0), and each later frame's alignment to the first on its unchanged pixels (with ``trim``
+    > 0; the identity otherwise)."""
     if depth.kind == "metric":
-        return depth, {"scale": 1.0, "shift": 0.0, "pixels": 0}
+        return DepthCalibration(kind="metric", max_depth=max_depth)
     if depth.depth.shape[1:] != reference.shape:
         raise StepError(f"calibrate: video depth is {depth.depth.shape[1:]} but the captured depth is "
                         f"{reference.shape}")
     rel = depth.depth
-    scale, b, n = fit_disparity(rel[0], reference, grid, trim)
+    coef, n = fit_disparity(rel[0], reference, grid, trim)
+    align = np.array([(1.0, 0.0) if k == 0 or trim <= 0 else align_to_first(rel[k], rel[0], trim)
+                      for k in range(len(rel))], dtype=np.float64)
+    return DepthCalibration(kind=depth.kind, grid=grid, coef=coef, align=align, max_depth=max_depth, pixels=n)
+
+
+def calibrated(fit: DepthCalibration, depth: DepthVideo, reference: np.ndarray) -> DepthVideo:
+    """The metric depth of ``depth`` under its fit. Frame 0 shows the captured scene, so it takes the
+    captured depth where that is valid (what the tracker registers on)."""
+    if fit.kind == "metric":
+        return depth
+    rel = depth.depth
+    if fit.align is None or len(fit.align) != len(rel):
+        raise StepError(f"calibrate: the fit is of a {0 if fit.align is None else len(fit.align)}-frame video, "
+                        f"the depth has {len(rel)} frames")
+    scale = scale_map(fit.coef, fit.grid, *rel.shape[1:])
+    b = fit.coef[-1]
     metric = np.zeros(rel.shape, dtype=np.float32)
-    for k in range(len(rel)):
-        r = rel[k].astype(np.float64) if k == 0 or trim <= 0 else align_to_first(rel[k], rel[0], trim)
+    for k, (alpha, beta) in enumerate(fit.align):
+        r = rel[k].astype(np.float64)
+        if k > 0 and (alpha, beta) != (1.0, 0.0):
+            r = np.where(r > 0, alpha * r + beta, 0.0)
         disparity = b + scale * r
         with np.errstate(divide="ignore"):
-            metric[k] = np.where((r > 0) & (disparity > 1.0 / max_depth), 1.0 / disparity, 0.0)
-    metric[0] = np.where(reference > 0, reference, metric[0])  # frame 0 is the captured scene: its own depth
-    return DepthVideo(depth=metric, kind="metric", truth=depth.truth), {
-        "scale": float(np.median(scale)), "shift": b, "pixels": n}
+            metric[k] = np.where((r > 0) & (disparity > 1.0 / fit.max_depth), 1.0 / disparity, 0.0)
+    metric[0] = np.where(reference > 0, reference, metric[0])
+    return DepthVideo(depth=metric, kind="metric", truth=depth.truth)
+
+
+def calibrate(depth: DepthVideo, reference: np.ndarray, max_depth: float = 5.0, grid: int = 6,
+              trim: float = 0.3) -> tuple[DepthVideo, dict]:
+    """Metric depth for the whole video (``fit_calibration`` then ``calibrated``), and the fit's summary."""
+    fit = fit_calibration(depth, reference, max_depth, grid, trim)
+    return calibrated(fit, depth, reference), {"scale": fit.scale, "shift": fit.shift, "pixels": fit.pixels}
 
 
 def relative_trajectory(track: PoseTrack, grasp: str, target: str) -> np.ndarray:

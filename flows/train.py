@@ -5,7 +5,7 @@ a fixed step), its inputs by name, whether it runs per initial scene, and its ca
 each node's cache key, its waits and its (lazily loaded) arguments from that declaration, so a node
 cannot read an input its key does not contain::
 
-    capture ─► prompter ─► video (per initial scene) ─► interpolator ─► depth ─► calibrate (eq. 3.1)
+    capture ─► prompter ─► video (per initial scene) ─► interpolator ─► depth ─► calibrate (eq. 3.1's fit)
        │                                          └──► segmenter (all prompts at once)
        └─ stereo pair ─► segmenter ─► mesh (per object)
     tracker (register on frame 0, then track) ─► demos (relative trajectory, keyframes, progress)
@@ -67,15 +67,17 @@ def estimate_depth(depth, interpolator: Video):
 
 
 def calibrate_depth(config, depth, capture: Capture, scene: int):
-    return steps.calibrate(depth, capture.scenes[scene].depth, **config)[0]
+    return steps.fit_calibration(depth, capture.scenes[scene].depth, **config)
 
 
 def segment_video(segmenter, interpolator: Video, prompter: Prompts):
     return segmenter.segment(interpolator, prompter.objects)
 
 
-def track_objects(tracker, interpolator: Video, calibrate, segmenter, mesh, capture: Capture) -> PoseTrack:
-    track = tracker.track(interpolator, calibrate, segmenter, mesh, capture.camera)
+def track_objects(tracker, interpolator: Video, depth, calibrate, segmenter, mesh, capture: Capture,
+                  scene: int) -> PoseTrack:
+    metric = steps.calibrated(calibrate, depth, capture.scenes[scene].depth)  # the cache keeps the fit only
+    track = tracker.track(interpolator, metric, segmenter, mesh, capture.camera)
     track.truth = interpolator.truth  # the hidden record passed along, for the sim filter and the metrics
     return track
 
@@ -118,7 +120,7 @@ DAG = [
     Node("calibrate", calibrate_depth, config="calibrate", inputs=("depth", "capture", "scene"), per_scene=True),
     Node("segmenter", segment_video, kind="segmenter", inputs=("interpolator", "prompter"), per_scene=True),
     Node("tracker", track_objects, kind="tracker",
-         inputs=("interpolator", "calibrate", "segmenter", "mesh", "capture"), per_scene=True),
+         inputs=("interpolator", "depth", "calibrate", "segmenter", "mesh", "capture", "scene"), per_scene=True),
     Node("demos", make_demos, config="keyframes", inputs=("tracker", "prompter", "mesh")),
     Node("filter", judge_demos, kind="filter", inputs=("demos", "tracker", "prompter", "task", "mesh")),
     Node("trained", train_policy, kind="policy", inputs=("demos", "filter"), side_file=".pt"),

@@ -100,6 +100,31 @@ FLOAT16_MAX = 6.0e4  # depth stored as float16 only below this (its largest fini
 
 
 @dataclass
+class DepthCalibration:
+    """Eq. 3.1's fit of one relative depth video to the captured depth, not the metric depth itself: the
+    depth node already stores the video, and the metric depth is a few array operations away
+    (``flows.steps.calibrated``), so the cache keeps it once. ``coef`` holds the scale map's spline
+    coefficients (``grid`` x ``grid``, or one) and then the shift; ``align`` each frame's affine map onto
+    frame 0's relative values. ``kind="metric"``: the video was metric already, nothing to apply."""
+
+    kind: str  # "relative_disparity" (a fit) or "metric" (the identity)
+    grid: int = 0
+    coef: np.ndarray | None = None  # K scale coefficients, then the shift b
+    align: np.ndarray | None = None  # T x 2: (alpha, beta) per frame; frame 0 is (1, 0)
+    max_depth: float = 5.0
+    pixels: int = 0  # pixels the fit kept
+
+    @property
+    def scale(self) -> float:
+        """The median of the scale coefficients (one number for the logs)."""
+        return 1.0 if self.coef is None else float(np.median(self.coef[:-1]))
+
+    @property
+    def shift(self) -> float:
+        return 0.0 if self.coef is None else float(self.coef[-1])
+
+
+@dataclass
 class Masks:
     """Instance masks of every prompt for every frame: 0 = background, i + 1 = ``labels[i]``."""
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from plugins.sim.replay import mesh_offset
 from registry import se3
-from registry.artifacts import DepthVideo, FilterVerdict, Masks, PoseTrack, Video
+from registry.artifacts import DepthCalibration, DepthVideo, FilterVerdict, Masks, PoseTrack, Video
 
 MASK_TRUTH_EVERY = 20  # frames between the masks rendered from the truth (rendering every frame is slow)
 
@@ -30,6 +30,16 @@ def depth_quality(depth: DepthVideo, inputs: dict) -> dict:
     if moved.any():
         out["depth_absrel_moving"] = float(rel[moved].mean())
     return out
+
+
+def calibration_quality(fit: DepthCalibration, inputs: dict) -> dict:
+    """``depth_quality`` of the metric depth that the calibrate node's fit gives its video."""
+    from flows.steps import calibrated
+
+    depth, capture, scene = inputs.get("depth"), inputs.get("capture"), inputs.get("scene")
+    if depth is None or capture is None or scene is None:
+        return {}
+    return depth_quality(calibrated(fit, depth, capture.scenes[scene].depth), inputs)
 
 
 def mask_quality(masks: Masks, inputs: dict) -> dict:

@@ -1,6 +1,8 @@
-"""The cache keeps depth as float16: much smaller on disk, float32 again when read, within 0.05%."""
+"""The cache keeps depth as float16 (much smaller on disk, float32 again when read, within 0.05%), and
+keeps it once: the calibrate node stores its fit, from which the metric depth is computed again."""
 import numpy as np
 
+from flows import steps
 from flows.store import ArtifactStore
 from registry.artifacts import DepthVideo
 
@@ -32,3 +34,19 @@ def test_depth_beyond_float16_range_is_kept_in_float32(tmp_path):
     store = ArtifactStore(tmp_path)
     store.put("depth", "k", DepthVideo(depth, "relative_disparity"))
     assert np.array_equal(store.get("depth", "k").depth, depth)
+
+
+def test_the_calibrate_entry_is_its_fit_and_gives_back_the_metric_depth_of_the_full_calibration(tmp_path):
+    rng = np.random.default_rng(1)
+    depth = _depth(rng)
+    rel = DepthVideo(np.where(depth > 0, 0.7 / depth + 0.1, 0).astype(np.float32), "relative_disparity")
+    rel.depth[3:] *= 1.02  # a per-frame drift for the alignment to undo
+    reference = depth[0] * (1 + 0.001 * rng.standard_normal(depth[0].shape)).astype(np.float32)
+    store = ArtifactStore(tmp_path)
+    store.put("depth", "k", rel)
+    store.put("calibrate", "k", steps.fit_calibration(store.get("depth", "k"), reference))  # as a run does
+    assert store.path("calibrate", "k").stat().st_size < 0.01 * store.path("depth", "k").stat().st_size
+    metric = steps.calibrated(store.get("calibrate", "k"), store.get("depth", "k"), reference)
+    whole, _ = steps.calibrate(store.get("depth", "k"), reference)
+    assert np.array_equal(metric.depth, whole.depth)
+    assert np.abs(metric.depth[1:] - depth[1:]).mean() / depth.mean() < 0.003
