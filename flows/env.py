@@ -27,8 +27,20 @@ def configure() -> Path:
     # threads beside another busy process a step took 10 s with the default spin; a short spin keeps
     # most of the idle machine's gain (a step 199 ms on 1 thread, 129 ms on 2; passive: 202 ms)
     os.environ.setdefault("GOMP_SPINCOUNT", "10000")
+    one_blas_thread()
     Path(os.environ["PREFECT_HOME"]).mkdir(parents=True, exist_ok=True)  # Prefect makes no parents
     return home
+
+
+def one_blas_thread() -> None:
+    """numpy's BLAS on one thread, as Dask's workers run it: a least-squares fit (the calibration's) then
+    sums in the same order in a thread here, in a worker process and on a machine with more cores, so its
+    result is the same to the bit wherever it ran (with two threads, local and Dask runs differed in the
+    last bits of the fit). numpy is loaded by now, so the environment alone would come too late."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
 
 
 @contextlib.contextmanager
