@@ -15,4 +15,6 @@ min_confidence: 0.6   # below: the track is lost on that frame (re-registration 
 min_pixels: 30        # fewer masked depth pixels: nothing to track
 erode_px: 2           # the mask's edge pixels (mixed depth) are dropped
 retry_every: 4         # while lost, registration from scratch is tried on every n-th frame
-max_turn_deg: 20.0    # per frame since the last good one: how far a re-registration may turn (no flips to a twin)
+max_turn_deg: 10.0    # per frame since the last good one: how far tracking or a re-registration may turn (no flips to a twin)
+hold_tie: 0.03        # frame to frame: the expected orientation is kept unless a turn fits this much better
+hold_iterations: 3    # ... after so many ICP steps from it

@@ -10,10 +10,15 @@ sampled on the object's mesh (the model, in its own frame).
   (IoU of the projected model silhouette); ties go to the orientation nearest the mesh's own reference
   pose (where the stereo capture saw it, when the mesh says), so that a symmetric object is registered
   the same way in every video;
-* tracking: ICP from the previous frame's pose, coarse then fine;
+* tracking: ICP from the previous frame's pose (and a constant-velocity prediction), coarse then fine;
+  ICP slides along what a view leaves open (a mug's turn about its axis with the handle hidden), so the
+  expected orientation, settled by a short ICP, is kept unless a turn fits clearly better, and no fit
+  turned more than ``max_turn_deg`` in one frame is taken;
 * confidence per frame: the share of observed points within ``inlier`` of the model, times the share
   of mask pixels the model's silhouette covers (both robust to occlusion: a gripper hides part of the
-  object, it does not move the rest). Below ``min_confidence`` the track is lost: re-registration is tried
+  object, it does not move the rest). Tracking picks its fit by that confidence less the share of the model's visible
+  points seen in front of the observed surface (a model slid towards the camera onto its own back wall
+  fits the points well; it cannot be where the camera sees past it). Below ``min_confidence`` the track is lost: re-registration is tried
   at once, and the frame is marked invalid if that fails too.
 """
 from __future__ import annotations
@@ -56,19 +61,27 @@ class ObjectTracker:
         if obs is None:
             self.lost_frames += 1
             return self.T, 0.0, False
-        fit = self.follow(obs, mask, guess)
+        fit = self.follow(obs, mask, guess, depth)
+        confident = fit is not None and fit.confidence >= self.o.min_confidence
         retry = self.lost_frames % self.o.retry_every == 0  # a global search is dear: not on every lost frame
-        if (fit is None or fit.confidence < self.o.min_confidence) and retry:
+        # back after a loss, the object has moved on unseen: ICP from where it was last seen can settle
+        # on a wrong optimum that fits the points (a mug slid onto its own back wall), so a registration
+        # is tried as well, and the better-scoring of the two taken
+        if (not confident and retry) or (confident and self.lost_frames > 0):
             # a real object turns only so far between frames: a twin beyond that is not it
             bound = min(180.0, self.o.max_turn_deg * (self.lost_frames + 1))
-            again = self.register(obs, mask, extra=[self.T], prefer=self.T[:3, :3], max_turn_deg=bound)
-            if again is not None and (fit is None or again.confidence > fit.confidence):
+            again = self.register(obs, mask, extra=[self.T], depth=depth, prefer=self.T[:3, :3],
+                                  max_turn_deg=bound)
+            if again is not None and ((fit is None or again.confidence > fit.confidence) if not confident else
+                                      again.confidence >= self.o.min_confidence and again.score > fit.score):
                 fit = again
         if fit is None or fit.confidence < self.o.min_confidence:
             self.lost_frames += 1
             self.T_before = None
             return self.T, 0.0 if fit is None else fit.confidence, False
-        self.T_before, self.T, self.lost_frames = self.T, fit.T_cam_obj, 0
+        # the first good frame after a loss has no velocity to go by (nor an orientation to keep)
+        self.T_before = None if self.lost_frames else self.T
+        self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True
 
     def observe(self, depth: np.ndarray, mask: np.ndarray):
@@ -136,7 +149,7 @@ class ObjectTracker:
             self._tree = cKDTree(self.model.points)
         return self._tree
 
-    def follow(self, obs, mask: np.ndarray, guess: np.ndarray | None = None) -> Fit:
+    def follow(self, obs, mask: np.ndarray, guess: np.ndarray | None = None, depth: np.ndarray | None = None) -> Fit:
         """ICP from the caller's guess, else from the pose a constant velocity predicts and from the last
         pose; the better fit."""
         if guess is not None:
@@ -147,8 +160,29 @@ class ObjectTracker:
         for T in starts:
             for dist in (self.o.track_dist, self.o.track_dist / 3, self.o.inlier * 2):
                 T = self.icp(obs, T, dist, self.o.iterations)
-            fits.append(self.assess(obs, T, mask))
-        return max(fits, key=lambda f: f.confidence)
+            fits.append(self.assess(obs, T, mask, depth))
+        best = max(fits, key=lambda f: f.agreement)
+        if self.o.hold_tie <= 0 or (guess is None and self.T_before is None):
+            return best  # nothing to expect: just registered, or back after a loss
+        # ICP slides along what the view leaves open (a mug's turn about its axis with the handle hidden):
+        # the expected orientations (the constant-velocity one and the last), each brought onto the
+        # surface by a short ICP, are tried too, and of the fits about as good as the best, the one
+        # turned least from the prediction wins; a real turn fits visibly better and is taken
+        cands = list(fits)
+        for T0 in starts:
+            R0 = T0[:3, :3]
+            held = se3.make(R0, best.T_cam_obj[:3, :3] @ self.model.centre + best.T_cam_obj[:3, 3] - R0 @ self.model.centre)
+            cands.append(self.assess(obs, self.icp(obs, held, self.o.inlier * 2, self.o.hold_iterations), mask, depth))
+        # and no object turns by more than ``max_turn_deg`` between two frames (a puppet or a hand at
+        # 32 fps turns 1 to 4 deg) or from the caller's guess: a bigger turn is ICP sliding, and a real
+        # flip is lost and registered again
+        turn = lambda f, R: np.degrees(Rotation.from_matrix(R.T @ f.T_cam_obj[:3, :3]).magnitude())  # noqa: E731
+        R_ref = (self.T if guess is None else guess)[:3, :3]
+        plausible = [f for f in cands if turn(f, R_ref) <= self.o.max_turn_deg] or cands[len(fits):]
+        top = max(f.agreement for f in plausible)
+        ok = [f for f in plausible if f.agreement >= top - self.o.hold_tie]
+        R_pred = starts[0][:3, :3]
+        return min(ok, key=lambda f: turn(f, R_pred))
 
     def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
                  depth: np.ndarray | None = None, prefer: np.ndarray | None = None,
@@ -234,7 +268,7 @@ class ObjectTracker:
 
 
 class IcpTracker(TrackerPlugin):
-    version = "3"
+    version = "4"
 
     @dataclass(frozen=True)
     class Options:
@@ -252,7 +286,9 @@ class IcpTracker(TrackerPlugin):
         min_pixels: int = 30  # fewer masked depth pixels: nothing to track
         erode_px: int = 2  # the mask's edge pixels (mixed depth) are dropped
         retry_every: int = 4  # while lost, registration from scratch is tried on every n-th frame
-        max_turn_deg: float = 20.0  # per frame since the last good one: how far a re-registration may turn
+        max_turn_deg: float = 10.0  # per frame since the last good one: how far tracking or a re-registration may turn
+        hold_tie: float = 0.03  # frame to frame: the expected orientation is kept unless a turn fits this much better
+        hold_iterations: int = 3  # ... after so many ICP steps from it
 
         def __post_init__(self):
             for k in ("model_points", "max_points", "iterations", "spins", "min_pixels", "retry_every"):

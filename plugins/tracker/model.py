@@ -48,6 +48,15 @@ class Fit:
         return self.fitness * self.coverage
 
     @property
+    def agreement(self) -> float:
+        """What tracking picks its fit by: the confidence, less the model seen in front of the observed
+        surface (robust to occlusion: a gripper in front hides points, it puts none of the model in
+        front of what is seen). A model slid towards the camera onto its own back wall scores well on
+        the confidence alone. Not the confidence itself: a reconstructed mesh's rim seen against the
+        background costs a few percent on every frame."""
+        return self.confidence * (1.0 - self.free_space)
+
+    @property
     def score(self) -> float:
         return self.fitness * self.iou * (1.0 - self.free_space)
 
