@@ -257,6 +257,33 @@ class Pipeline:
             done[name] = [self.result(f) for f in fut] if isinstance(fut, list) else self.result(fut)
         return done
 
+    def stored(self) -> dict[str, Any] | None:
+        """An identical rerun without an orchestrator: every node's Ref (as ``run`` returns them, each
+        node logged as a cache hit) when the store holds every entry the DAG needs, so that no Prefect
+        server is started for a run with nothing to run; None, with nothing logged, once one is missing."""
+        refs: dict[str, Any] = {}
+        hits: list[NodeRecord] = []
+        n = None
+        for node in self.dag:
+            if node.per_scene and n is None:
+                n = self.n_scenes({k: v for k, v in refs.items() if not isinstance(v, list)})
+            made = [self._stored(node, refs, i, hits) for i in range(n)] if node.per_scene \
+                else self._stored(node, refs, None, hits)
+            if made is None or (isinstance(made, list) and any(m is None for m in made)):
+                return None
+            refs[node.name] = made
+        for rec in hits:
+            self.log.add(rec)
+        return refs
+
+    def _stored(self, node: Node, refs: dict, scene: int | None, hits: list[NodeRecord]) -> Ref | None:
+        key = self.key(node, self._inputs(node, refs, scene))
+        if not self.store.has(node.name, key, node.side_file):
+            return None
+        record = self.store.record(node.name, key)
+        hits.append(NodeRecord(node.stage, key, True, 0.0, record.get("metrics", {})))
+        return Ref(node, key, self.store, record=record, keep=not node.per_scene)
+
     def _inputs(self, node: Node, futures: dict, scene: int | None) -> dict[str, Any]:
         params = self.params(scene)
         out: dict[str, Any] = {}

@@ -152,8 +152,6 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
     if "prefect" not in sys.modules:  # Prefect reads its home once, when imported: ``state_dir=`` moves it too
         os.environ.setdefault("MARIONETTE_HOME", str(Path(str(cfg.state_dir)).absolute()))
     configure()
-    from prefect import flow
-
     from flows import checks, runners
     from flows.cache import NodeLog
     from flows.store import ArtifactStore
@@ -185,9 +183,16 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
         tick("end")
         return refs
 
-    with runner.session():
-        refs = flow(name=f"marionette-{cfg.task.name}", log_prints=False,
-                    task_runner=runner.task_runner(int(cfg.workers)))(dag_flow)()
+    refs = pipeline.stored()
+    if refs is not None:
+        log.info("cache: every node of the DAG is stored; nothing to run (no Prefect flow)")
+        tick("end")
+    else:
+        from prefect import flow
+
+        with runner.session():
+            refs = flow(name=f"marionette-{cfg.task.name}", log_prints=False,
+                        task_runner=runner.task_runner(int(cfg.workers)))(dag_flow)()
     return {"refs": refs, "nodes": nodes, "seconds": time.perf_counter() - t0, "task": task}
 
 

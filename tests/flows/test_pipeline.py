@@ -1,7 +1,7 @@
 """A toy DAG on the real machinery (Prefect, the artifact store), in a fresh state directory: a cold run
 computes every node, a rerun none, a deleted side file (a checkpoint) reruns its node only, so do a
 truncated side file and an artifact with one byte changed, and a per-scene node gets its own scene's
-input while a gathering node gets the list."""
+input while a gathering node gets the list; with every entry stored, the Refs come without Prefect."""
 import json
 import os
 import subprocess
@@ -42,8 +42,12 @@ SCRIPT = textwrap.dedent('''
     store = ArtifactStore(Path(sys.argv[1]) / "artifacts")
     run = flow(name="toy")(lambda: Pipeline(DAG, store, Settings(), lambda s: {"scene": s},
                                             n_scenes=lambda refs: 3, log=log).run())
+    quick = Pipeline(DAG, store, Settings(), lambda s: {"scene": s}, n_scenes=lambda refs: 3,
+                     log=NodeLog()).stored()  # before the run: what it finds without Prefect
     refs = run()
-    print(json.dumps({"read": refs["read"].load(), "made": [r.load() for r in refs["made"]],
+    same = None if quick is None else (quick["read"].key == refs["read"].key and quick["read"].load() == refs["read"].load()
+                                       and [r.key for r in quick["made"]] == [r.key for r in refs["made"]])
+    print(json.dumps({"stored": same, "read": refs["read"].load(), "made": [r.load() for r in refs["made"]],
                       "hits": {r.node: r.hit for r in log.records if r.node != "made"},
                       "made_hits": sum(r.hit for r in log.records if r.node == "made"),
                       "side": str(store.path("written", refs["written"].key, ".txt")),
@@ -65,11 +69,13 @@ def _run(tmp_path, state: str = "state"):
 def test_toy_dag_caches_and_side_files_are_part_of_the_entry(tmp_path):
     cold = _run(tmp_path)
     assert cold["made"] == [0, 10, 20] and cold["read"] == "30"
-    assert cold["made_hits"] == 0 and not any(cold["hits"].values())
+    assert cold["made_hits"] == 0 and not any(cold["hits"].values()) and cold["stored"] is None
     again = _run(tmp_path)
     assert again["made_hits"] == 3 and all(again["hits"].values())
+    assert again["stored"] is True  # all stored: the run's own Refs, without an orchestrator
     os.unlink(again["side"])  # the checkpoint is gone: its record must not be trusted
     third = _run(tmp_path)
+    assert third["stored"] is None
     assert third["hits"] == {"filter": False, "read": True}  # the same key downstream: not recomputed
     assert third["read"] == "30" and third["made_hits"] == 3
     assert os.path.exists(third["side"])
