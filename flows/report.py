@@ -3,12 +3,15 @@ closing lines. (The quality metrics against the sim's hidden truth are ``plugins
 from __future__ import annotations
 
 import logging
+import shutil
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from flows import faults
+from registry.files import atomic_path
 
 
 log = logging.getLogger("marionette")
@@ -72,6 +75,20 @@ def write_video(frames: np.ndarray, path: Path, fps: float = 20) -> Path:
 NODE_KEYS = "nodes.json"  # per node, the cache keys a run used (a list for per-scene nodes)
 
 
+def rendered(ref, suffix: str, out: Path, make: Callable[[Path], Path]) -> Path:
+    """``out``, drawn by ``make`` once per cache entry: the drawing is kept beside the entry it shows
+    (``<key><suffix>``, removed with it by ``flows.cache gc``), so a rerun copies it instead of drawing
+    (the trajectory plot and the rollout video cost ~2.5 s of an identical rerun)."""
+    kept = ref.store.path(ref.node.name, ref.key, suffix)
+    if kept.exists():
+        shutil.copyfile(kept, out)
+        return out
+    make(out)
+    with atomic_path(kept) as tmp:
+        shutil.copyfile(out, tmp)
+    return out
+
+
 def node_keys(refs: dict) -> dict[str, list[str]]:
     return {node: [r.key for r in (ref if isinstance(ref, list) else [ref])] for node, ref in refs.items()}
 
@@ -89,7 +106,6 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     result = refs["evaluate"].load()
     verdict = refs["filter"].load()
     policy = refs["trained"].load()
-    demos = refs["demos"].load()
     outdir = Path(hydra_cfg.runtime.output_dir)
     table = node_table(summary, order(dag))
     (outdir / "nodes.md").write_text(table + "\n")
@@ -140,9 +156,11 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
         mlflow.log_artifact(str(outdir / "quality.md"))
         if Path(policy["path"]).exists():
             mlflow.log_artifact(policy["path"], "checkpoint")
-        mlflow.log_artifact(str(plot_trajectories(demos, verdict.keep, outdir / "trajectories.png")))
+        mlflow.log_artifact(str(rendered(refs["filter"], ".trajectories.png", outdir / "trajectories.png",
+                                         lambda p: plot_trajectories(refs["demos"].load(), verdict.keep, p))))
         if result.video is not None and len(result.video):
-            mlflow.log_artifact(str(write_video(result.video, outdir / "rollout.mp4")))
+            mlflow.log_artifact(str(rendered(refs["evaluate"], ".rollout.mp4", outdir / "rollout.mp4",
+                                             lambda p: write_video(result.video, p))))
         with open(outdir / "episodes.md", "w") as f:
             f.write("| episode | success | cause | steps |\n|---:|---|---|---:|\n")
             for i, e in enumerate(result.episodes):

@@ -166,16 +166,14 @@ def calibrated(fit: DepthCalibration, depth: DepthVideo, reference: np.ndarray) 
     if fit.align is None or len(fit.align) != len(rel):
         raise StepError(f"calibrate: the fit is of a {0 if fit.align is None else len(fit.align)}-frame video, "
                         f"the depth has {len(rel)} frames")
-    scale = scale_map(fit.coef, fit.grid, *rel.shape[1:])
-    b = fit.coef[-1]
+    # float32 throughout: the depth is float16-exact and a float64 pass per frame cost twice the time
+    scale = scale_map(fit.coef, fit.grid, *rel.shape[1:]).astype(np.float32)
+    b, near = np.float32(fit.coef[-1]), np.float32(1.0 / fit.max_depth)
     metric = np.zeros(rel.shape, dtype=np.float32)
     for k, (alpha, beta) in enumerate(fit.align):
-        r = rel[k].astype(np.float64)
-        if k > 0 and (alpha, beta) != (1.0, 0.0):
-            r = np.where(r > 0, alpha * r + beta, 0.0)
+        r = rel[k] if k == 0 or (alpha, beta) == (1.0, 0.0) else np.float32(alpha) * rel[k] + np.float32(beta)
         disparity = b + scale * r
-        with np.errstate(divide="ignore"):
-            metric[k] = np.where((r > 0) & (disparity > 1.0 / fit.max_depth), 1.0 / disparity, 0.0)
+        np.divide(1.0, disparity, out=metric[k], where=(rel[k] > 0) & (r > 0) & (disparity > near))
     metric[0] = np.where(reference > 0, reference, metric[0])
     return DepthVideo(depth=metric, kind="metric", truth=depth.truth)
 
