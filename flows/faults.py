@@ -34,8 +34,11 @@ from pathlib import Path
 
 ENV = "MARIONETTE_FAULT"
 PHASES = ("start", "during", "written", "stored", "report")
-SMALL = ["task=place", "robot=panda", "capture.n_scenes=4", "eval.episodes=2", "evaluator.max_steps=25",
-         "policy.train_steps=300", "policy.warmup_steps=50", "policy.batch_size=32", "video.failure_rate=0.0"]
+# every node kind on little work (41-frame videos, 150 training steps): what the harness and the end-to-end
+# tests run; it measures the machinery, not success (its 2 episodes mostly fail)
+SMALL = ["task=place", "robot=panda", "capture.n_scenes=4", "video.n_frames=41", "eval.episodes=2",
+         "evaluator.max_steps=15", "policy.train_steps=150", "policy.warmup_steps=25", "policy.batch_size=32",
+         "video.failure_rate=0.0"]
 
 
 # -- in the run: the hook -------------------------------------------------------------------------------
