@@ -151,7 +151,7 @@ class ObjectTracker:
 
     def follow(self, obs, mask: np.ndarray, guess: np.ndarray | None = None, depth: np.ndarray | None = None) -> Fit:
         """ICP from the caller's guess, else from the pose a constant velocity predicts and from the last
-        pose; the better fit."""
+        pose; once the track has settled, the expected orientation held where the view leaves it open."""
         if guess is not None:
             starts = [guess]
         else:
@@ -164,25 +164,30 @@ class ObjectTracker:
         best = max(fits, key=lambda f: f.agreement)
         if self.o.hold_tie <= 0 or (guess is None and self.T_before is None):
             return best  # nothing to expect: just registered, or back after a loss
-        # ICP slides along what the view leaves open (a mug's turn about its axis with the handle hidden):
-        # the expected orientations (the constant-velocity one and the last), each brought onto the
-        # surface by a short ICP, are tried too, and of the fits about as good as the best, the one
-        # turned least from the prediction wins; a real turn fits visibly better and is taken
-        cands = list(fits)
+        held = self.held(obs, mask, depth, starts, best)
+        return self.least_turned(fits + held, held, (self.T if guess is None else guess)[:3, :3], starts[0][:3, :3])
+
+    def held(self, obs, mask, depth, starts: list[np.ndarray], best: Fit) -> list[Fit]:
+        """ICP slides along what the view leaves open (a mug's turn about its axis with the handle
+        hidden): each expected orientation, put where the best fit has the object's centre and settled
+        by a short ICP."""
+        out = []
         for T0 in starts:
             R0 = T0[:3, :3]
-            held = se3.make(R0, best.T_cam_obj[:3, :3] @ self.model.centre + best.T_cam_obj[:3, 3] - R0 @ self.model.centre)
-            cands.append(self.assess(obs, self.icp(obs, held, self.o.inlier * 2, self.o.hold_iterations), mask, depth))
-        # and no object turns by more than ``max_turn_deg`` between two frames (a puppet or a hand at
-        # 32 fps turns 1 to 4 deg) or from the caller's guess: a bigger turn is ICP sliding, and a real
-        # flip is lost and registered again
-        turn = lambda f, R: np.degrees(Rotation.from_matrix(R.T @ f.T_cam_obj[:3, :3]).magnitude())  # noqa: E731
-        R_ref = (self.T if guess is None else guess)[:3, :3]
-        plausible = [f for f in cands if turn(f, R_ref) <= self.o.max_turn_deg] or cands[len(fits):]
+            centre = best.T_cam_obj[:3, :3] @ self.model.centre + best.T_cam_obj[:3, 3]
+            T = self.icp(obs, se3.make(R0, centre - R0 @ self.model.centre), self.o.inlier * 2, self.o.hold_iterations)
+            out.append(self.assess(obs, T, mask, depth))
+        return out
+
+    def least_turned(self, fits: list[Fit], held: list[Fit], R_last: np.ndarray, R_pred: np.ndarray) -> Fit:
+        """Of the fits about as good as the best (within ``hold_tie``), the one turned least from the
+        prediction: a real turn fits visibly better and is taken. No fit turned more than
+        ``max_turn_deg`` from the last pose (or the caller's guess) counts (a puppet or a hand at 32 fps
+        turns 1 to 4 deg a frame): a bigger turn is ICP sliding, and a real flip is lost and registered
+        again."""
+        plausible = [f for f in fits if turned_deg(f, R_last) <= self.o.max_turn_deg] or held
         top = max(f.agreement for f in plausible)
-        ok = [f for f in plausible if f.agreement >= top - self.o.hold_tie]
-        R_pred = starts[0][:3, :3]
-        return min(ok, key=lambda f: turn(f, R_pred))
+        return min((f for f in plausible if f.agreement >= top - self.o.hold_tie), key=lambda f: turned_deg(f, R_pred))
 
     def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
                  depth: np.ndarray | None = None, prefer: np.ndarray | None = None,
@@ -326,6 +331,11 @@ class IcpTracker(TrackerPlugin):
             _fill_before_first(P, ok)
             poses[name], valid[name], conf[name] = P, ok, c
         return PoseTrack(fps=float(video.fps), poses=poses, valid=valid, confidence=conf)
+
+
+def turned_deg(fit: Fit, R: np.ndarray) -> float:
+    """How far the fit's orientation is turned from ``R`` (degrees)."""
+    return float(np.degrees(Rotation.from_matrix(R.T @ fit.T_cam_obj[:3, :3]).magnitude()))
 
 
 def _fill_before_first(P: np.ndarray, ok: np.ndarray) -> None:
