@@ -10,7 +10,8 @@ from omegaconf import DictConfig
 
 import registry
 from flows import runners, steps
-from flows.dag import Node, Settings, kinds
+from flows.dag import Node, kinds
+from flows.jobs import Settings
 from flows.preflight import CONF
 from registry.options import ConfigError, InputError, check, parse, plain
 from registry.sealed import TruthRead

@@ -17,15 +17,13 @@ from __future__ import annotations
 
 import inspect
 import threading
-import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import registry
 from flows.cache import NodeLog, NodeRecord, node_key, node_task
+from flows.jobs import Job, Param, Ref, Settings
 from flows.store import ArtifactStore
-from registry.options import plain
-from registry.sealed import MAY_READ, SealedPlugin
 
 
 @dataclass(frozen=True)
@@ -84,104 +82,6 @@ def validate(dag: list[Node], params: set[str]) -> None:
         known.add(n.name)
 
 
-@dataclass
-class Ref:
-    """A stored artifact, loaded only when a call needs it (a cached rerun reads no arrays). Shared
-    artifacts (the capture, the prompts) are kept once read; per-scene ones are read per use."""
-
-    node: Node
-    key: str
-    store: ArtifactStore
-    record: dict = field(default_factory=dict)
-    keep: bool = False
-    _obj: Any = field(default=None, repr=False)
-
-    def load(self) -> Any:
-        if self._obj is not None:
-            return self._obj
-        obj = self.store.get(self.node.name, self.key)
-        if self.node.side_file:  # what the call wrote beside it (the checkpoint) comes with it
-            obj = {**obj, "path": str(self.store.path(self.node.name, self.key, self.node.side_file))}
-        if self.keep:
-            self._obj = obj
-        return obj
-
-    def __getstate__(self) -> dict:
-        # sent to a worker process without what this process has read: the worker reads the shared store
-        return {**self.__dict__, "_obj": None}
-
-
-@dataclass
-class Param:
-    """A config-derived input: keyed by its value."""
-
-    value: Any
-
-    @property
-    def key(self) -> str:
-        return registry.value_hash(self.value)
-
-    def load(self) -> Any:
-        return self.value
-
-
-class Settings:
-    """What the nodes are built from: one config (``cfg[kind]`` holds ``name`` and the plugin's options;
-    a fixed step's section holds its config). Plugins are built once per run."""
-
-    def __init__(self, cfg):
-        self.cfg = cfg
-        self._plugins: dict[str, Any] = {}
-        self._lock = threading.Lock()
-        self._token = uuid.uuid4().hex
-
-    def __reduce__(self):
-        # in a worker process: the config (resolved here, where ``oc.env`` means this run's environment)
-        # and one Settings per run and process, so that each worker builds a run's plugins once
-        from omegaconf import OmegaConf
-
-        return _settings_in_worker, (self._token, OmegaConf.to_container(self.cfg, resolve=True))
-
-    def name(self, kind: str) -> str:
-        return str(self.cfg[kind].name)
-
-    def raw_options(self, kind: str) -> dict:
-        return {k: v for k, v in plain(self.cfg[kind]).items() if k != "name"}
-
-    def options(self, kind: str) -> dict:
-        """The plugin's options as parsed (defaults filled in): what enters the key."""
-        return registry.parse_options(kind, self.name(kind), self.raw_options(kind))
-
-    def plugin(self, kind: str):
-        with self._lock:
-            if kind not in self._plugins:
-                p = registry.load(kind, self.name(kind), **self.raw_options(kind))
-                if self.cfg.get("check_truth") and MAY_READ.get(kind) != self.name(kind):
-                    p = SealedPlugin(p, f"{kind}={self.name(kind)}")
-                self._plugins[kind] = p
-            return self._plugins[kind]
-
-    def step_config(self, section: str) -> dict:
-        return plain(self.cfg[section])
-
-
-_WORKER_SETTINGS: dict[str, Settings] = {}
-
-
-def _settings_in_worker(token: str, cfg: dict) -> Settings:
-    """A worker process's Settings of one run, built on its first job; a third run's replaces the oldest
-    (and lets its plugins go)."""
-    if token not in _WORKER_SETTINGS:
-        from omegaconf import OmegaConf
-
-        while len(_WORKER_SETTINGS) >= 2:  # two runs may share a cluster; older ones' plugins are let go
-            _WORKER_SETTINGS.pop(next(iter(_WORKER_SETTINGS)))
-        settings = Settings(OmegaConf.create(cfg))
-        settings._token = token
-        _WORKER_SETTINGS[token] = settings
-    return _WORKER_SETTINGS[token]
-
-
 def _fingerprint(plugin) -> str:
     """What the plugin reads from disk beyond its options (``Plugin.fingerprint``; "" for a stand-in)."""
     read = getattr(plugin, "fingerprint", None)
@@ -194,9 +94,10 @@ class Pipeline:
     def __init__(self, dag: list[Node], store: ArtifactStore, settings: Settings,
                  params: Callable[[int | None], dict], n_scenes: Callable[[dict], int],
                  measure: Callable[[Node], Callable | None] = lambda node: None, log: NodeLog | None = None,
-                 ship: Callable[["Job"], Callable] = lambda job: job):
+                 ship: Callable[["Job"], Callable] = lambda job: job, on_scenes: Callable[[], None] = lambda: None):
         self.dag, self.store, self.settings = dag, store, settings
         self.params, self.n_scenes, self.measure = params, n_scenes, measure
+        self.on_scenes = on_scenes  # told when a run's per-scene stage starts (not ``stored``'s walk)
         self.log = log or NodeLog()
         self.ship = ship  # how a job is handed to the task runner (``flows.runners``: for another process)
         self._lock = threading.Lock()
@@ -243,38 +144,37 @@ class Pipeline:
     # -- running ------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Submit every node in table order; returns each node's Ref (a list for per-scene nodes)."""
-        done: dict[str, Any] = {}
-        futures: dict[str, Any] = {}
-        n = None
-        for node in self.dag:
-            if node.per_scene and n is None:
-                n = self.n_scenes({k: self.result(v) for k, v in futures.items() if not isinstance(v, list)})
-            if node.per_scene:
-                futures[node.name] = [self.submit(node, futures, scene=i) for i in range(n)]
-            else:
-                futures[node.name] = self.submit(node, futures, scene=None)
-        for name, fut in futures.items():
-            done[name] = [self.result(f) for f in fut] if isinstance(fut, list) else self.result(fut)
-        return done
+        futures = self._each_node(lambda node, placed, scene: self.submit(node, placed, scene), self.on_scenes)
+        return {name: [self.result(f) for f in fut] if isinstance(fut, list) else self.result(fut)
+                for name, fut in futures.items()}
 
     def stored(self) -> dict[str, Any] | None:
         """An identical rerun without an orchestrator: every node's Ref (as ``run`` returns them, each
         node logged as a cache hit) when the store holds every entry the DAG needs, so that no Prefect
         server is started for a run with nothing to run; None, with nothing logged, once one is missing."""
-        refs: dict[str, Any] = {}
         hits: list[NodeRecord] = []
-        n = None
-        for node in self.dag:
-            if node.per_scene and n is None:
-                n = self.n_scenes({k: v for k, v in refs.items() if not isinstance(v, list)})
-            made = [self._stored(node, refs, i, hits) for i in range(n)] if node.per_scene \
-                else self._stored(node, refs, None, hits)
-            if made is None or (isinstance(made, list) and any(m is None for m in made)):
-                return None
-            refs[node.name] = made
+        refs = self._each_node(lambda node, placed, scene: self._stored(node, placed, scene, hits))
+        if refs is None:
+            return None
         for rec in hits:
             self.log.add(rec)
         return refs
+
+    def _each_node(self, place: Callable[[Node, dict, int | None], Any], at_scenes: Callable[[], None] = lambda: None
+                   ) -> dict[str, Any] | None:
+        """``place(node, placed so far, scene)`` for each node in table order, per scene for a per-scene
+        node (the scenes counted once every node before them is placed); None once ``place`` gives None."""
+        placed: dict[str, Any] = {}
+        n = None
+        for node in self.dag:
+            if node.per_scene and n is None:
+                n = self.n_scenes({k: self.result(v) for k, v in placed.items() if not isinstance(v, list)})
+                at_scenes()
+            made = [place(node, placed, i) for i in range(n)] if node.per_scene else place(node, placed, None)
+            if made is None or (isinstance(made, list) and any(m is None for m in made)):
+                return None
+            placed[node.name] = made
+        return placed
 
     def _stored(self, node: Node, refs: dict, scene: int | None, hits: list[NodeRecord]) -> Ref | None:
         key = self.key(node, self._inputs(node, refs, scene))
@@ -328,29 +228,6 @@ def _refs(item):
     if isinstance(item, list):
         return [_refs(x) for x in item]
     return item.ref if isinstance(item, Submitted) else item
-
-
-@dataclass
-class Job:
-    """One node run, self-contained: the call, its plugin(s) or config, and its inputs as Refs to the
-    store, so that it runs the same in a thread of this process or in a worker process of a cluster
-    (the task runner has waited for its inputs before it starts)."""
-
-    node: Node
-    key: str
-    inputs: dict[str, Any]  # per input: a Param, a Ref, or a list of Refs (a per-scene input, gathered)
-    settings: Settings
-    store: ArtifactStore
-    measure: Callable | None = None  # quality against the hidden truth (``registry.metric``)
-
-    def __call__(self) -> tuple[Any, dict]:
-        args = {k: ([x.load() for x in v] if isinstance(v, list) else v.load()) for k, v in self.inputs.items()}
-        s, node = self.settings, self.node
-        first = [s.plugin(node.kind)] if node.kind else [s.step_config(node.config)] if node.config else []
-        extra = {"out_path": str(self.store.path(node.name, self.key, node.side_file))} if node.side_file else {}
-        out = node.call(*first, *[s.plugin(k) for k in node.uses], **args, **extra)
-        metrics = self.measure(out, args) if self.measure else {}
-        return out, metrics
 
 
 @dataclass

@@ -5,7 +5,7 @@
 time each: a local cluster of ``runner.n_workers`` processes that the run starts and stops, or an existing
 cluster at ``runner.address`` (its workers must see this run's state directory and Python environment).
 
-A node run reaches a worker process as a ``flows.dag.Job`` packed by ``ForWorkers``: running it there
+A node run reaches a worker process as a ``flows.jobs.Job`` packed by ``ForWorkers``: running it there
 first applies this run's environment (MuJoCo's GL backend, Prefect's and Marionette's settings) and
 ``flows.env.configure()``, before the job's own modules (plugins, MuJoCo) are imported. The workers report
 to this run's Prefect API (``shared_api``), not to an ephemeral server each would start on the same

@@ -24,7 +24,8 @@ import hydra
 from omegaconf import DictConfig
 
 from flows import steps
-from flows.dag import Node, Pipeline, Settings, validate
+from flows.dag import Node, Pipeline, validate
+from flows.jobs import Settings
 from registry import symmetry
 from registry.artifacts import Capture, Demo, FilterVerdict, Mesh, PoseTrack, Prompts, Video
 
@@ -169,12 +170,10 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
 
     tick = clock or (lambda event: None)
 
-    def n_scenes(refs) -> int:
-        tick("scenes")
-        return len(refs["capture"].load().scenes)
-
-    pipeline = Pipeline(dag, store, settings, params(cfg, task), n_scenes=n_scenes,
-                        measure=lambda node: registry.metric(node.name), log=nodes, ship=runner.ship).prepare()
+    pipeline = Pipeline(dag, store, settings, params(cfg, task),
+                        n_scenes=lambda refs: len(refs["capture"].load().scenes),
+                        measure=lambda node: registry.metric(node.name), log=nodes, ship=runner.ship,
+                        on_scenes=lambda: tick("scenes")).prepare()
     for node in dag:  # metric entry points loaded here, before any worker thread (a worker process: with its job)
         registry.metric(node.name)
 

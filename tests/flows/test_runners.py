@@ -24,7 +24,8 @@ SCRIPT = textwrap.dedent('''
     from flows import runners
     from flows.cache import NodeLog
     from flows.store import ArtifactStore
-    from flows.dag import Node, Pipeline, Settings, validate
+    from flows.dag import Node, Pipeline, validate
+    from flows.jobs import Settings
 
     def make(config, scene):
         return {"scene": scene, "value": scene * config["scale"], "gl": os.environ.get("MUJOCO_GL")}
@@ -162,7 +163,8 @@ def test_runner_typos_on_the_command_line_are_one_line(args, expect):
 
 
 def test_a_pickled_ref_carries_no_loaded_artifact():
-    from flows.dag import Node, Ref
+    from flows.dag import Node
+    from flows.jobs import Ref
 
     ref = Ref(Node("x", len), "k", store=None, keep=True)
     ref._obj = list(range(1000))

@@ -1,0 +1,279 @@
+"""One object tracked through RGB-D frames with open3d's point-to-plane ICP (``tracker=icp``'s work,
+offline over a video and online in the rollout).
+
+Per object: the masked depth pixels, back-projected into the camera frame, are registered to points
+sampled on the object's mesh (the model, in its own frame).
+
+* registration (frame 0, and again after a loss): ICP from many orientation hypotheses (the 24 rotations
+  of the cube, each turned about its vertical in three steps), each started with the model's centre
+  behind the observed surface; every result is scored by its agreement with the depth (the share of
+  observed points on the model, and model points in front of the observed surface) and with the mask
+  (IoU of the projected model silhouette); ties go to the orientation nearest the mesh's own reference
+  pose (where the stereo capture saw it, when the mesh says), so that a symmetric object is registered
+  the same way in every video;
+* tracking: ICP from the previous frame's pose (and a constant-velocity prediction), coarse then fine.
+  ICP slides along what a view leaves open (a mug's turn about its axis with the handle hidden), so the
+  expected orientation, settled by a short ICP, is kept unless a turn fits clearly better, and no fit
+  turned more than ``max_turn_deg`` in one frame is taken;
+* confidence per frame: the share of observed points within ``inlier`` of the model, times the share
+  of mask pixels the model's silhouette covers (both robust to occlusion: a gripper hides part of the
+  object, it does not move the rest). Tracking picks its fit by that confidence less the share of the
+  model's visible points seen in front of the observed surface (a model slid towards the camera onto its
+  own back wall fits the points well; it cannot be where the camera sees past it). Below
+  ``min_confidence`` the track is lost: re-registration is tried at once, and the frame is marked
+  invalid if that fails too.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from plugins.common.o3d import open3d
+from plugins.tracker.model import Fit, Model, backproject, orientation_hypotheses, voxel_filter
+from registry import se3
+from registry.artifacts import Camera
+
+if TYPE_CHECKING:
+    from plugins.tracker.icp import IcpTracker
+
+class ObjectTracker:
+    """Tracks one object through RGB-D frames, one ``update`` per frame (the rollout's online use)."""
+
+    def __init__(self, model: Model, camera: Camera, opts: "IcpTracker.Options"):
+        self.model, self.K, self.o = model, np.asarray(camera.K, dtype=np.float64), opts
+        self.shape = (camera.height, camera.width)
+        self.T: np.ndarray | None = None  # the last good pose (T_cam_obj)
+        self.T_before: np.ndarray | None = None  # the good pose before it (a constant-velocity guess)
+        self.lost_frames = 0
+
+    # -- one frame -----------------------------------------------------------------------------------
+    def update(self, depth: np.ndarray, mask: np.ndarray, guess: np.ndarray | None = None
+               ) -> tuple[np.ndarray | None, float, bool]:
+        """(T_cam_obj, confidence, valid) on this frame; ``guess`` is a pose the caller expects (a robot
+        knows where its hand took the object), tried first. An invalid frame returns the last good pose."""
+        if self.T is None:  # never registered yet: a global search, but not on every frame
+            if self.lost_frames % self.o.retry_every == 0:
+                return self.first(depth, mask)
+            self.lost_frames += 1
+            return None, 0.0, False
+        obs = self.observe(depth, mask)
+        if obs is None:
+            self.lost_frames += 1
+            return self.T, 0.0, False
+        fit = self.follow(obs, mask, guess, depth)
+        confident = fit is not None and fit.confidence >= self.o.min_confidence
+        retry = self.lost_frames % self.o.retry_every == 0  # a global search is dear: not on every lost frame
+        # back after a loss, the object has moved on unseen: ICP from where it was last seen can settle
+        # on a wrong optimum that fits the points (a mug slid onto its own back wall), so a registration
+        # is tried as well, and the better-scoring of the two taken
+        if (not confident and retry) or (confident and self.lost_frames > 0):
+            # a real object turns only so far between frames: a twin beyond that is not it
+            bound = min(180.0, self.o.max_turn_deg * (self.lost_frames + 1))
+            again = self.register(obs, mask, extra=[self.T], depth=depth, prefer=self.T[:3, :3],
+                                  max_turn_deg=bound)
+            if again is not None and ((fit is None or again.confidence > fit.confidence) if not confident else
+                                      again.confidence >= self.o.min_confidence and again.score > fit.score):
+                fit = again
+        if fit is None or fit.confidence < self.o.min_confidence:
+            self.lost_frames += 1
+            self.T_before = None
+            return self.T, 0.0 if fit is None else fit.confidence, False
+        # the first good frame after a loss has no velocity to go by (nor an orientation to keep)
+        self.T_before = None if self.lost_frames else self.T
+        self.T, self.lost_frames = fit.T_cam_obj, 0
+        return self.T, fit.confidence, True
+
+    def observe(self, depth: np.ndarray, mask: np.ndarray):
+        """The mask's depth points (eroded: edge pixels mix object and background), downsampled."""
+        o3d = open3d()
+
+        if self.o.erode_px > 0:
+            core = cv2.erode(mask.astype(np.uint8), np.ones((2 * self.o.erode_px + 1,) * 2, np.uint8)) > 0
+            if core.sum() >= self.o.min_pixels:
+                mask = core
+        pts = backproject(depth, mask, self.K)
+        if len(pts) < self.o.min_pixels:
+            return None
+        pts = voxel_filter(pts, self.o.voxel)
+        if len(pts) > self.o.max_points:
+            pts = pts[:: int(np.ceil(len(pts) / self.o.max_points))]
+        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+
+    # -- ICP and its score ---------------------------------------------------------------------------
+    def icp(self, obs, T_cam_obj: np.ndarray, max_dist: float, iterations: int) -> np.ndarray:
+        """Refined T_cam_obj: point-to-plane ICP of the observed points onto the model."""
+        o3d = open3d()
+
+        reg = o3d.pipelines.registration
+        result = reg.registration_icp(
+            obs, self.model.cloud, max_dist, se3.inv(T_cam_obj),
+            reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=max_dist)),
+            reg.ICPConvergenceCriteria(max_iteration=iterations, relative_fitness=1e-5, relative_rmse=1e-5))
+        return se3.inv(np.asarray(result.transformation))
+
+    def assess(self, obs, T_cam_obj: np.ndarray, mask: np.ndarray, depth: np.ndarray | None = None) -> Fit:
+        pts = np.asarray(obs.points)
+        in_obj = se3.apply(se3.inv(T_cam_obj), pts)
+        d, j = self.tree.query(in_obj, distance_upper_bound=4 * self.o.inlier)
+        near = np.isfinite(d)
+        plane = np.full(len(d), np.inf)  # the residual ICP minimises: distance to the tangent plane
+        plane[near] = np.abs(np.einsum("ij,ij->i", in_obj[near] - self.model.points[j[near]],
+                                       self.model.normals[j[near]]))
+        fitness = float((plane < self.o.inlier).mean())
+        sil = self.model.silhouette(T_cam_obj, self.K, self.shape)
+        m = mask.astype(bool)
+        inter = float((sil & m).sum())
+        coverage = inter / max(float(m.sum()), 1.0)
+        iou = inter / max(float((sil | m).sum()), 1.0)
+        free = 0.0
+        if depth is not None:  # model points seen in front of the observed surface cannot be there
+            P = se3.apply(T_cam_obj, self.model.points)
+            n_cam = self.model.normals @ T_cam_obj[:3, :3].T
+            front = (np.einsum("ij,ij->i", n_cam, P) < 0) & (P[:, 2] > 1e-3)
+            P = P[front]
+            u = np.round(self.K[0, 0] * P[:, 0] / P[:, 2] + self.K[0, 2]).astype(int)
+            v = np.round(self.K[1, 1] * P[:, 1] / P[:, 2] + self.K[1, 2]).astype(int)
+            inside = (u >= 0) & (u < self.shape[1]) & (v >= 0) & (v < self.shape[0])
+            if inside.any():
+                seen = depth[v[inside], u[inside]]
+                ok = seen > 0
+                free = float((seen[ok] > P[inside, 2][ok] + 3 * self.o.inlier).mean()) if ok.any() else 0.0
+        return Fit(T_cam_obj, fitness, coverage, iou, free)
+
+    @property
+    def tree(self):
+        if not hasattr(self, "_tree"):
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.model.points)
+        return self._tree
+
+    def follow(self, obs, mask: np.ndarray, guess: np.ndarray | None = None, depth: np.ndarray | None = None) -> Fit:
+        """ICP from the caller's guess, else from the pose a constant velocity predicts and from the last
+        pose; once the track has settled, the expected orientation held where the view leaves it open."""
+        if guess is not None:
+            starts = [guess]
+        else:
+            starts = [self.T] if self.T_before is None else [self.T @ se3.inv(self.T_before) @ self.T, self.T]
+        fits = []
+        for T in starts:
+            for dist in (self.o.track_dist, self.o.track_dist / 3, self.o.inlier * 2):
+                T = self.icp(obs, T, dist, self.o.iterations)
+            fits.append(self.assess(obs, T, mask, depth))
+        best = max(fits, key=lambda f: f.agreement)
+        if self.o.hold_tie <= 0 or (guess is None and self.T_before is None):
+            return best  # nothing to expect: just registered, or back after a loss
+        held = self.held(obs, mask, depth, starts, best)
+        return self.least_turned(fits + held, held, (self.T if guess is None else guess)[:3, :3], starts[0][:3, :3])
+
+    def held(self, obs, mask, depth, starts: list[np.ndarray], best: Fit) -> list[Fit]:
+        """ICP slides along what the view leaves open (a mug's turn about its axis with the handle
+        hidden): each expected orientation, put where the best fit has the object's centre and settled
+        by a short ICP."""
+        out = []
+        for T0 in starts:
+            R0 = T0[:3, :3]
+            centre = best.T_cam_obj[:3, :3] @ self.model.centre + best.T_cam_obj[:3, 3]
+            T = self.icp(obs, se3.make(R0, centre - R0 @ self.model.centre), self.o.inlier * 2, self.o.hold_iterations)
+            out.append(self.assess(obs, T, mask, depth))
+        return out
+
+    def least_turned(self, fits: list[Fit], held: list[Fit], R_last: np.ndarray, R_pred: np.ndarray) -> Fit:
+        """Of the fits about as good as the best (within ``hold_tie``), the one turned least from the
+        prediction: a real turn fits visibly better and is taken. No fit turned more than
+        ``max_turn_deg`` from the last pose (or the caller's guess) counts (a puppet or a hand at 32 fps
+        turns 1 to 4 deg a frame): a bigger turn is ICP sliding, and a real flip is lost and registered
+        again."""
+        plausible = [f for f in fits if turned_deg(f, R_last) <= self.o.max_turn_deg] or held
+        top = max(f.agreement for f in plausible)
+        return min((f for f in plausible if f.agreement >= top - self.o.hold_tie), key=lambda f: turned_deg(f, R_pred))
+
+    def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
+                 depth: np.ndarray | None = None, prefer: np.ndarray | None = None,
+                 max_turn_deg: float = 180.0) -> Fit | None:
+        """Global search over orientations; the best-scoring fit, its symmetric twins resolved towards
+        ``prefer`` (a rotation: the last good pose's, when the track was lost) or else the reference.
+        With ``prefer``, fits turned more than ``max_turn_deg`` from it are not considered."""
+        o3d = open3d()
+
+        pts = np.asarray(obs.points)
+        c = pts.mean(0)
+        c = c + self.model.radius * 0.5 * c / np.linalg.norm(c)  # the centre lies behind the surface seen
+        grid = [se3.make(R, c - R @ self.model.centre) for R in self.hypotheses()]
+        near = list(extra or []) + ([] if self.model.reference is None else [np.asarray(self.model.reference)])
+        coarse = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_filter(pts, 2 * self.o.voxel)))
+        fits = []
+        for T0, far in [(T, False) for T in near] + [(T, True) for T in grid]:
+            T = T0
+            if far:  # a grid start may be far off: a wide first pass on a sparser cloud
+                T = self.icp(coarse, T, max(0.5 * self.model.radius, 4 * self.o.inlier), self.o.iterations)
+            T = self.icp(obs, T, self.o.track_dist / 3 if not far else self.o.inlier * 2, self.o.iterations)
+            if not far:
+                T = self.icp(obs, T, self.o.inlier * 2, self.o.iterations)
+            fits.append(self.assess(obs, T, mask, depth))
+        fits = self.polish(obs, mask, depth, fits)
+        if prefer is not None and max_turn_deg < 180.0:
+            fits = [f for f in fits if np.degrees(Rotation.from_matrix(prefer.T @ f.T_cam_obj[:3, :3]).magnitude())
+                    <= max_turn_deg]
+            if not fits:
+                return None
+        best = max(f.score for f in fits)
+        if best <= 0:
+            return None
+        top = max(fits, key=lambda f: f.score)
+        ref = prefer if prefer is not None else self.reference_rotation()
+        if ref is None:
+            return top
+        # a symmetric object fits as well turned onto itself: of the poses that put the surface where the
+        # best one does (ADD-S), take the one nearest the reference orientation, the same in every video
+        same = [f for f in fits if f.score >= best - self.o.tie and self.adds(f.T_cam_obj, top.T_cam_obj) < 2 * self.o.inlier]
+        return min(same, key=lambda f: Rotation.from_matrix(ref.T @ f.T_cam_obj[:3, :3]).magnitude())
+
+    def adds(self, Ta: np.ndarray, Tb: np.ndarray) -> float:
+        """Mean distance from each model point at pose a to the nearest model point at pose b (in b's
+        object frame, so the model's own KD-tree serves every pair)."""
+        query = self.model.points[:: max(1, len(self.model.points) // 300)]
+        return float(self.tree.query(se3.apply(se3.inv(Tb) @ Ta, query))[0].mean())
+
+    def polish(self, obs, mask, depth, fits: list[Fit]) -> list[Fit]:
+        """The best few fits again from small turns about them (ICP's basin is narrower than the grid)."""
+        top = sorted(fits, key=lambda f: -f.score)[: self.o.polish_top]
+        axes = np.vstack([np.eye(3), -np.eye(3)])
+        out = list(fits)
+        for f in top:
+            c = f.T_cam_obj[:3, :3] @ self.model.centre + f.T_cam_obj[:3, 3]
+            for deg, refine in ((self.o.polish_deg, True), (self.o.polish_deg / 3, False)):
+                # turned about the object's centre; the small turns are scored as they are (ICP's
+                # point-to-plane optimum can sit beside the pose that explains the silhouette best)
+                for R in Rotation.from_rotvec(np.deg2rad(deg) * axes).as_matrix():
+                    T = se3.make(R @ f.T_cam_obj[:3, :3], R @ (f.T_cam_obj[:3, 3] - c) + c)
+                    if refine:
+                        T = self.icp(obs, T, self.o.inlier * 3, self.o.iterations)
+                    out.append(self.assess(obs, T, mask, depth))
+        return out
+
+    def hypotheses(self) -> np.ndarray:
+        if not hasattr(self, "_hyp"):
+            self._hyp = orientation_hypotheses(self.o.spins)
+        return self._hyp
+
+    def reference_rotation(self) -> np.ndarray | None:
+        return None if self.model.reference is None else np.asarray(self.model.reference)[:3, :3]
+
+    def first(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray | None, float, bool]:
+        """Register from scratch on this frame (the start of a video or of an episode)."""
+        obs = self.observe(depth, mask)
+        fit = None if obs is None else self.register(obs, mask, depth=depth)
+        if fit is None or fit.confidence < self.o.min_confidence:
+            self.lost_frames += 1
+            return None, 0.0 if fit is None else fit.confidence, False
+        self.T, self.lost_frames = fit.T_cam_obj, 0
+        return self.T, fit.confidence, True
+
+
+def turned_deg(fit: Fit, R: np.ndarray) -> float:
+    """How far the fit's orientation is turned from ``R`` (degrees)."""
+    return float(np.degrees(Rotation.from_matrix(R.T @ fit.T_cam_obj[:3, :3]).magnitude()))
