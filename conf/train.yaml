@@ -9,8 +9,8 @@ defaults:
   - interpolator: flow
   - depth: sim
   - segmenter: color
-  - mesh: sim
-  - tracker: sim
+  - mesh: rgbd
+  - tracker: icp
   - filter: trajectory
   - policy: spot
   - grasp: antipodal

@@ -35,10 +35,12 @@ from pathlib import Path
 ENV = "MARIONETTE_FAULT"
 PHASES = ("start", "during", "written", "stored", "report")
 # every node kind on little work (41-frame videos, 150 training steps): what the harness and the end-to-end
-# tests run; it measures the machinery, not success (its 2 episodes mostly fail)
+# tests run; it measures the machinery, not success (its 2 episodes mostly fail), so the tracker, the mesh
+# and the rollout's observer are the oracles, cheaper than the real ones (tests/e2e/test_real_perception
+# runs those end to end)
 SMALL = ["task=place", "robot=panda", "capture.n_scenes=4", "video.n_frames=41", "eval.episodes=2",
          "evaluator.max_steps=15", "policy.train_steps=150", "policy.warmup_steps=25", "policy.batch_size=32",
-         "video.failure_rate=0.0"]
+         "video.failure_rate=0.0", "tracker=sim", "mesh=sim", "evaluator.observe=sim"]
 
 
 # -- in the run: the hook -------------------------------------------------------------------------------

@@ -4,4 +4,4 @@ max_steps: 40          # policy steps before an episode times out
 progress_done: 0.95    # the move phase ends once the predicted progress exceeds this
 settle_seconds: 1.0    # after the retract, before the success predicate
 speed: 0.12            # m/s of the end effector while following the policy
-observe: sim           # sim: the simulator's poses; camera: the configured segmenter and an online tracker (tracker=icp) on the rendered camera
+observe: camera        # camera: the configured segmenter and an online tracker (tracker=icp) on the rendered camera; sim: the simulator's poses (oracle=observe)

@@ -42,7 +42,7 @@ class Limits:
     progress_done: float = 0.95  # the move phase ends once the predicted progress exceeds this
     settle_seconds: float = 1.0  # after the retract, before the success predicate
     speed: float = 0.12  # m/s of the end effector while following the policy
-    observe: str = "sim"  # sim: the simulator's poses; camera: the segmenter and an online tracker on the camera
+    observe: str = "camera"  # camera: the segmenter and an online tracker on the camera; sim: the simulator's poses
 
     def __post_init__(self):
         check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
