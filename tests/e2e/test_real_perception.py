@@ -1,18 +1,19 @@
-"""End to end with every stage real (icp, rgbd, the camera observer) and every truth record sealed, on a
-tiny config in a fresh directory: no plugin but the sim stand-ins reads the truth, and the run on
-Dask workers gives the local runner's artifacts."""
+"""End to end with the default stages (all real: icp, rgbd, the camera observer) and every truth record
+sealed, on a tiny config in a fresh directory: no plugin but the sim stand-ins reads the truth, and the
+run on Dask workers gives the local runner's artifacts."""
 import re
 
 from flows.faults import artifact_content
 from tests.e2e.conftest import train as _train
 
 
-# the real perception with every truth record sealed (registry/sealed.py): a plugin other than the sim
-# stand-ins (capture, video, depth) that reads the simulator's truth ends the run with exit code 2
+# the default stages with every truth record sealed (registry/sealed.py): a plugin other than the sim
+# stand-ins (capture, video, depth) that reads the simulator's truth ends the run with exit code 2; the
+# tiny run keeps every demo (filter=none: 2 scenes are too few for the consensus of final poses)
 REAL = ["task=place", "robot=panda", "capture.n_scenes=2", "video.n_frames=25", "video.failure_rate=0.0",
         "eval.episodes=1", "evaluator.max_steps=5", "policy.train_steps=50", "policy.warmup_steps=10",
-        "policy.batch_size=16", "filter=none", "tracker=icp", "mesh=rgbd", "evaluator.observe=camera",
-        "check_truth=true", "eval.record_video=false"]
+        "policy.batch_size=16", "filter=none", "check_truth=true",
+        "eval.record_video=false"]
 
 
 def test_the_real_perception_reads_no_truth(plain_workdir):
@@ -20,7 +21,7 @@ def test_the_real_perception_reads_no_truth(plain_workdir):
     out = _train(root, REAL, env)
     assert out.returncode == 0, out.stderr[-4000:]
     assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/1\)", out.stdout)
-    oracle = _train(root, REAL + ["evaluator.observe=sim"], env)  # reads the mesh's truth offset: caught
+    oracle = _train(root, REAL + ["oracle=observe"], env)  # the rollout reads the simulator's poses: caught
     assert oracle.returncode == 2 and "read the simulator's hidden record" in oracle.stderr, oracle.stderr[-2000:]
     assert "Traceback" not in oracle.stderr, oracle.stderr[-4000:]  # a node's bad input is one line, not Prefect's log
 
