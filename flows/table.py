@@ -1,11 +1,15 @@
-"""``python -m flows.table``: the seed-style success table (task x robot, successes/N).
+"""``python -m flows.table``: the seed-style success table (task x robot, successes/N), and the ablation
+table (each real stage swapped for its oracle, one at a time).
 
 Runs every task on every robot as one Hydra multirun (so the jobs share a parent MLflow run and each
 task's policy is trained once and reused by the second robot), then writes the table as markdown and a
-plot, with the failures counted by cause.
+plot, with the failures counted by cause. The success table counts only runs with every stage real (the
+defaults); ``--ablation`` adds ``oracle=none,tracker,mesh,segmenter,observe`` to the sweep and tabulates
+each task and robot by the stage that read the simulator's truth.
 
     python -m flows.table                                  # all tasks in conf/task, panda and ur5, N = 20
     python -m flows.table --tasks place --robots panda,ur5 --episodes 5
+    python -m flows.table --ablation --tasks insert,place --robots panda
 """
 from __future__ import annotations
 
@@ -17,6 +21,17 @@ from pathlib import Path
 from flows.preflight import group_choices
 
 
+# the stages that have an oracle (conf/oracle), and the run parameter that says a run used it
+ORACLES = {"tracker": ("params.tracker.name", "sim"), "mesh": ("params.mesh.name", "sim"),
+           "segmenter": ("params.segmenter.name", "sim"), "observe": ("params.evaluator.observe", "sim")}
+
+
+def swapped(run) -> str:
+    """Which stages of an MLflow run read the simulator's truth: "none", one stage, or several joined by +."""
+    used = [stage for stage, (param, oracle) in ORACLES.items() if run.get(param) == oracle]
+    return "+".join(used) or "none"
+
+
 def sweep(tasks: list[str], robots: list[str], episodes: int, extra: list[str]) -> None:
     cmd = [sys.executable, "-m", "flows.train", "-m", f"task={','.join(tasks)}", f"robot={','.join(robots)}",
            f"eval.episodes={episodes}", *extra]
@@ -25,7 +40,8 @@ def sweep(tasks: list[str], robots: list[str], episodes: int, extra: list[str]) 
 
 
 def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[str]) -> dict:
-    """Latest finished run per (task, robot): successes, episodes, failures by cause."""
+    """Latest finished run per (task, robot, the stages it swapped for their oracles): successes,
+    episodes, failures by cause."""
     import mlflow
 
     mlflow.set_tracking_uri(tracking_uri)
@@ -34,7 +50,7 @@ def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[s
                             filter_string="metrics.success_rate >= 0")
     cells = {}
     for _, r in df.iterrows():
-        key = (r.get("params.task"), r.get("tags.robot"))
+        key = (r.get("params.task"), r.get("tags.robot"), swapped(r))
         if key[0] in tasks and key[1] in robots and key not in cells:
             n = int(float(r["params.eval.episodes"]))
             causes = {c.split(".", 2)[-1]: int(r[c]) for c in df.columns
@@ -42,6 +58,11 @@ def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[s
             cells[key] = {"ok": round(float(r["metrics.success_rate"]) * n), "n": n, "causes": causes,
                           "run": r["run_id"], "commit": r.get("tags.marionette.commit") or "unknown"}
     return cells
+
+
+def real(cells: dict) -> dict:
+    """The cells of the runs with every stage real, keyed by (task, robot)."""
+    return {(t, robot): c for (t, robot, swap), c in cells.items() if swap == "none"}
 
 
 def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
@@ -62,6 +83,29 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
     lines.append(f"\nmeasured at commit {', '.join(commits)}; MLflow runs (`mlflow.db`):")
     for (t, robot), c in sorted(cells.items()):
         lines.append(f"- {t} / {robot}: {c['run']}" + (f" (commit {c['commit']})" if len(commits) > 1 else ""))
+    return "\n".join(lines)
+
+
+def ablation_markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
+    """Task and robot by the one stage swapped for its oracle ("none": every stage real)."""
+    stages = ["none", *ORACLES]
+    lines = ["| task | robot | " + " | ".join("all real" if s == "none" else f"oracle {s}" for s in stages) + " |",
+             "|---|---|" + "---:|" * len(stages)]
+    for t in tasks:
+        for robot in robots:
+            row = [f"{c['ok']}/{c['n']}" if (c := cells.get((t, robot, s))) else "-" for s in stages]
+            lines.append(f"| {t} | {robot} | " + " | ".join(row) + " |")
+    lines.append("\nfailures by cause:")
+    for t in tasks:
+        for robot in robots:
+            for s in stages:
+                c = cells.get((t, robot, s))
+                if c and c["causes"]:
+                    lines.append(f"- {t} / {robot} / {s}: " + ", ".join(f"{k} {v}" for k, v in sorted(c["causes"].items())))
+    lines.append("\nMLflow runs (`mlflow.db`):")
+    for (t, robot, s), c in sorted(cells.items()):
+        if t in tasks and robot in robots and s in stages:
+            lines.append(f"- {t} / {robot} / {s}: {c['run']} (commit {c['commit']})")
     return "\n".join(lines)
 
 
@@ -92,17 +136,26 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--out", default="reports")
     ap.add_argument("--no-run", action="store_true", help="only collect the latest runs from MLflow")
+    ap.add_argument("--ablation", action="store_true",
+                    help="sweep oracle=none,tracker,mesh,segmenter,observe too, and write the ablation table")
     ap.add_argument("overrides", nargs="*")
     a = ap.parse_args(argv)
     tasks, robots = a.tasks.split(","), a.robots.split(",")
     if not a.no_run:
-        sweep(tasks, robots, a.episodes, a.overrides)
+        extra = ["oracle=" + ",".join(["none", *ORACLES])] if a.ablation else []
+        sweep(tasks, robots, a.episodes, extra + a.overrides)
     cells = collect("sqlite:///mlflow.db", "marionette", tasks, robots)
     out = Path(a.out)
     out.mkdir(exist_ok=True)
-    text = markdown(cells, tasks, robots)
+    if a.ablation:
+        text = ablation_markdown(cells, tasks, robots)
+        (out / "ablation.md").write_text(text + "\n")
+        print(text)
+        print(f"\nwritten: {out / 'ablation.md'}")
+        return
+    text = markdown(real(cells), tasks, robots)
     (out / "success_table.md").write_text(text + "\n")
-    plot(cells, tasks, robots, out / "success_table.png")
+    plot(real(cells), tasks, robots, out / "success_table.png")
     print(text)
     print(f"\nwritten: {out / 'success_table.md'}, {out / 'success_table.png'}")
 
