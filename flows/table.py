@@ -29,6 +29,8 @@ ORACLES = {"tracker": ("params.tracker.name", "sim"), "mesh": ("params.mesh.name
 def swapped(run) -> str:
     """Which stages of an MLflow run read the simulator's truth: "none", one stage, or several joined by +."""
     used = [stage for stage, (param, oracle) in ORACLES.items() if run.get(param) == oracle]
+    if "tracker" in used:  # the sim tracker cannot track online: the rollout reads the simulator then
+        used.remove("observe")
     return "+".join(used) or "none"
 
 

@@ -2,7 +2,7 @@
 naming it and the closest real one."""
 import pytest
 
-from flows.preflight import UsageError, check_overrides
+from flows.preflight import UsageError, check_overrides, group_choices
 
 
 @pytest.mark.parametrize("args, expect", [
@@ -22,3 +22,16 @@ def test_misspelt_option_is_one_line(args, expect):
                                   ["policy.horizon=3"], ["robot.gripper.spheres=[]"], ["task.prompt=x"]])
 def test_real_options_pass(args):
     check_overrides(args)
+
+
+@pytest.mark.parametrize("oracle", group_choices("oracle"))
+def test_every_oracle_preset_passes_the_checks_made_before_work(oracle):
+    """An ablation job must not stop on its own config (oracle=tracker once left the rollout's online
+    tracker to the sim tracker, which cannot track online)."""
+    from flows import checks
+    from flows.export import compose
+    from flows.jobs import Settings
+    from flows.train import DAG
+
+    cfg = compose([f"oracle={oracle}", "task=hang", "robot=ur5"])
+    checks.before_work(cfg, DAG, Settings(cfg))
