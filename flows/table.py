@@ -29,7 +29,9 @@ ORACLES = {"tracker": ("params.tracker.name", "sim"), "mesh": ("params.mesh.name
 def swapped(run) -> str:
     """Which stages of an MLflow run read the simulator's truth: "none", one stage, or several joined by +."""
     used = [stage for stage, (param, oracle) in ORACLES.items() if run.get(param) == oracle]
-    if "tracker" in used:  # the sim tracker cannot track online: the rollout reads the simulator then
+    # oracle=tracker and oracle=segmenter read the simulator's poses in the rollout too (conf/oracle): the
+    # sim tracker cannot track online, the sim segmenter needs a generated video's truth
+    if len(used) == 2 and "observe" in used and used[0] in ("tracker", "segmenter"):
         used.remove("observe")
     return "+".join(used) or "none"
 

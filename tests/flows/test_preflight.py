@@ -26,8 +26,10 @@ def test_real_options_pass(args):
 
 @pytest.mark.parametrize("oracle", group_choices("oracle"))
 def test_every_oracle_preset_passes_the_checks_made_before_work(oracle):
-    """An ablation job must not stop on its own config (oracle=tracker once left the rollout's online
-    tracker to the sim tracker, which cannot track online)."""
+    """An ablation job must not stop on its own config: oracle=tracker once left the rollout's online
+    tracking to the sim tracker, which cannot track online (caught here), and oracle=segmenter the
+    rollout's frames to the sim segmenter, which needs a generated video's truth (not caught before
+    work: the evaluate node failed 11 minutes in)."""
     from flows import checks
     from flows.export import compose
     from flows.jobs import Settings

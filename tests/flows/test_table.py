@@ -26,16 +26,18 @@ def test_runs_are_tabulated_by_the_stage_they_swapped_for_its_oracle(tmp_path):
     mesh = _log(uri, "insert", "panda", 0.9, {"slip": 1}, **{"mesh.name": "sim"})
     _log(uri, "insert", "panda", 0.5, **{"evaluator.observe": "sim"})
     tracker = _log(uri, "insert", "panda", 0.3, **{"evaluator.observe": "sim", "tracker.name": "sim"})  # oracle=tracker
+    _log(uri, "insert", "panda", 0.4, **{"evaluator.observe": "sim", "segmenter.name": "sim"})  # oracle=segmenter
     _log(uri, "insert", "panda", 1.0, **{"evaluator.observe": "sim", "mesh.name": "sim"})
     cells = table.collect(uri, "marionette", ["insert"], ["panda"])
 
-    assert set(cells) == {("insert", "panda", s) for s in ("none", "tracker", "mesh", "observe", "mesh+observe")}
+    assert set(cells) == {("insert", "panda", s) for s in ("none", "tracker", "mesh", "segmenter", "observe",
+                                                        "mesh+observe")}
     assert cells[("insert", "panda", "tracker")]["run"] == tracker
     assert table.real(cells) == {("insert", "panda"): cells[("insert", "panda", "none")]}
     assert cells[("insert", "panda", "none")]["run"] == real and cells[("insert", "panda", "none")]["ok"] == 2
 
     text = table.ablation_markdown(cells, ["insert"], ["panda"])
-    assert "| insert | panda | 2/10 | 3/10 | 9/10 | - | 5/10 |" in text
+    assert "| insert | panda | 2/10 | 3/10 | 9/10 | 4/10 | 5/10 |" in text
     assert "- insert / panda / none: grasp_failed 8" in text and f"insert / panda / mesh: {mesh}" in text
     assert "mesh+observe" not in text  # two stages swapped at once is no ablation cell
 
