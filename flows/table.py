@@ -79,6 +79,9 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
             if c:
                 ok, n = ok + c["ok"], n + c["n"]
         lines.append(f"| {robot} | " + " | ".join(row) + f" | {ok}/{n} |")
+    if any((t, robot) not in cells for t in tasks for robot in robots):
+        lines.append("\n`-`: no finished run in MLflow (a job that stops, e.g. when the filter keeps too few "
+                     "demos to train on, logs none: the sweep's list of failed jobs says why)")
     lines.append("\nfailures by cause:")
     for (t, robot), c in sorted(cells.items()):
         if c["causes"]:
@@ -99,6 +102,9 @@ def ablation_markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
         for robot in robots:
             row = [f"{c['ok']}/{c['n']}" if (c := cells.get((t, robot, s))) else "-" for s in stages]
             lines.append(f"| {t} | {robot} | " + " | ".join(row) + " |")
+    if any((t, robot, s) not in cells for t in tasks for robot in robots for s in stages):
+        lines.append("\n`-`: no finished run in MLflow (a job that stops, e.g. when the filter keeps too few "
+                     "demos to train on, logs none: the sweep's list of failed jobs says why)")
     lines.append("\nfailures by cause:")
     for t in tasks:
         for robot in robots:
