@@ -16,24 +16,40 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 from flows.preflight import group_choices
 
 
-# the stages that have an oracle (conf/oracle), and the run parameter that says a run used it
-ORACLES = {"tracker": ("params.tracker.name", "sim"), "mesh": ("params.mesh.name", "sim"),
-           "segmenter": ("params.segmenter.name", "sim"), "observe": ("params.evaluator.observe", "sim")}
+# the ablation's columns: the presets of conf/oracle that swap one real stage for its oracle
+STAGES = ("tracker", "mesh", "segmenter", "observe")
+MISSING = ("\n`-`: no finished run in MLflow (a job that stops, e.g. when the filter keeps too few demos to "
+           "train on, logs none: the sweep's list of failed jobs says why)")
+
+
+@lru_cache(maxsize=None)
+def preset(name: str) -> frozenset:
+    """The MLflow parameters (name, value) that ``oracle=name`` sets: a plugin choice in its defaults list
+    (``override /tracker: sim`` -> ``params.tracker.name``) and every plain option it sets."""
+    import yaml
+
+    from flows.preflight import CONF
+    from flows.tracking import flatten
+
+    doc = yaml.safe_load((CONF / "oracle" / f"{name}.yaml").read_text()) or {}
+    chosen = {f"params.{k.split('/')[-1]}.name": v for e in doc.pop("defaults", []) if isinstance(e, dict)
+              for k, v in e.items()}
+    return frozenset((k, str(v)) for k, v in {**chosen, **flatten(doc, "params.")}.items())
 
 
 def swapped(run) -> str:
-    """Which stages of an MLflow run read the simulator's truth: "none", one stage, or several joined by +."""
-    used = [stage for stage, (param, oracle) in ORACLES.items() if run.get(param) == oracle]
-    # oracle=tracker and oracle=segmenter read the simulator's poses in the rollout too (conf/oracle): the
-    # sim tracker cannot track online, the sim segmenter needs a generated video's truth
-    if len(used) == 2 and "observe" in used and used[0] in ("tracker", "segmenter"):
-        used.remove("observe")
-    return "+".join(used) or "none"
+    """The oracle preset an MLflow run matches ("none": every stage real), or the presets it combines,
+    joined by +. A preset may set more than its stage (oracle=tracker also has the rollout read the
+    simulator, conf/oracle says why): a run that has exactly its settings is filed under it."""
+    used = [s for s in STAGES if all(run.get(k) == v for k, v in preset(s))]
+    union = frozenset().union(*(preset(s) for s in used))
+    return next((s for s in used if preset(s) == union), "+".join(sorted(used, key=STAGES.index)) or "none")
 
 
 def sweep(tasks: list[str], robots: list[str], episodes: int, extra: list[str]) -> None:
@@ -80,8 +96,7 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
                 ok, n = ok + c["ok"], n + c["n"]
         lines.append(f"| {robot} | " + " | ".join(row) + f" | {ok}/{n} |")
     if any((t, robot) not in cells for t in tasks for robot in robots):
-        lines.append("\n`-`: no finished run in MLflow (a job that stops, e.g. when the filter keeps too few "
-                     "demos to train on, logs none: the sweep's list of failed jobs says why)")
+        lines.append(MISSING)
     lines.append("\nfailures by cause:")
     for (t, robot), c in sorted(cells.items()):
         if c["causes"]:
@@ -95,7 +110,7 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
 
 def ablation_markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
     """Task and robot by the one stage swapped for its oracle ("none": every stage real)."""
-    stages = ["none", *ORACLES]
+    stages = ["none", *STAGES]
     lines = ["| task | robot | " + " | ".join("all real" if s == "none" else f"oracle {s}" for s in stages) + " |",
              "|---|---|" + "---:|" * len(stages)]
     for t in tasks:
@@ -103,8 +118,7 @@ def ablation_markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
             row = [f"{c['ok']}/{c['n']}" if (c := cells.get((t, robot, s))) else "-" for s in stages]
             lines.append(f"| {t} | {robot} | " + " | ".join(row) + " |")
     if any((t, robot, s) not in cells for t in tasks for robot in robots for s in stages):
-        lines.append("\n`-`: no finished run in MLflow (a job that stops, e.g. when the filter keeps too few "
-                     "demos to train on, logs none: the sweep's list of failed jobs says why)")
+        lines.append(MISSING)
     lines.append("\nfailures by cause:")
     for t in tasks:
         for robot in robots:
@@ -152,7 +166,7 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     tasks, robots = a.tasks.split(","), a.robots.split(",")
     if not a.no_run:
-        extra = ["oracle=" + ",".join(["none", *ORACLES])] if a.ablation else []
+        extra = ["oracle=" + ",".join(["none", *STAGES])] if a.ablation else []
         sweep(tasks, robots, a.episodes, extra + a.overrides)
     cells = collect("sqlite:///mlflow.db", "marionette", tasks, robots)
     out = Path(a.out)
@@ -163,9 +177,10 @@ def main(argv: list[str] | None = None) -> None:
         print(text)
         print(f"\nwritten: {out / 'ablation.md'}")
         return
-    text = markdown(real(cells), tasks, robots)
+    cells = real(cells)
+    text = markdown(cells, tasks, robots)
     (out / "success_table.md").write_text(text + "\n")
-    plot(real(cells), tasks, robots, out / "success_table.png")
+    plot(cells, tasks, robots, out / "success_table.png")
     print(text)
     print(f"\nwritten: {out / 'success_table.md'}, {out / 'success_table.png'}")
 
