@@ -17,7 +17,7 @@ from registry.artifacts import Capture
 
 
 class RgbdMesh(StereoMesh):
-    version = "2"
+    version = "3"
 
     # the same options as mesh=stereo: its SGBM settings serve the pixels the RGB-D depth has no value for
     Options = StereoMesh.Options

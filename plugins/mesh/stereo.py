@@ -7,7 +7,10 @@
    surface the disparity sees there (carving), above the support plane, and so does its mirror image. The
    mirror is the stated assumption that completes the unseen back: **the object is mirror-symmetric about
    the vertical plane through its visible rim, across the camera's horizontal viewing direction** (the
-   seed completes single views the same way). The support plane is fitted (RANSAC, open3d) to the RGB-D
+   seed completes single views the same way). Where the mirror would cut away what was seen (a flat
+   or lopsided object), a low object is instead solid under each seen part of its top, down to the
+   table (a second stated assumption: **no overhang hides empty space under a seen top**), and a thin
+   shell behind the seen surface elsewhere. The support plane is fitted (RANSAC, open3d) to the RGB-D
    depth of the same scene, so "vertical" needs no calibration;
 4. its surface by marching cubes (scikit-image), closed by construction, lightly smoothed (Taubin) and
    decimated (open3d's quadric decimation).
@@ -64,7 +67,7 @@ def support_plane(depth: np.ndarray, K: np.ndarray, exclude: np.ndarray) -> tupl
 
 
 class StereoMesh(MeshPlugin):
-    version = "4"
+    version = "5"
 
     @dataclass(frozen=True)
     class Options:
@@ -191,11 +194,20 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     # its top, so the slanted view's shadow behind it is empty (else a flat bar grows a wedge on its far
     # side, where no grasp finds a face parallel to its near one). A tall one's walls hide their depth
     # (a rack's post seen from the front): there the thickness alone bounds it
-    return thin & footprint(seen_points(depth, mask, K, T_cam_mesh), lo, shape, voxel)[:, :, None], lo
+    pts = seen_points(depth, mask, K, T_cam_mesh)
+    top = column_tops(pts, lo, shape, voxel)
+    # under a seen top the object is solid down to the table, however far behind the seen surface (a
+    # book standing edge-on is thicker along the slanted ray than the thickness); an open container's
+    # inside shows its floor there, so it stays hollow. Columns nothing was seen over keep the thickness
+    z = grid[:, 2].reshape(shape)
+    under_top = seen & (z <= top[:, :, None] + voxel)
+    solid = np.where(np.isfinite(top)[:, :, None], under_top, thin)
+    return solid & footprint(pts, lo, shape, voxel)[:, :, None], lo
 
 
 MIRROR_KEEPS = 0.9  # share of the observed points the mirrored solid must still contain
 REFUSED_THICKNESS = 0.04  # metres behind the seen surface, along the ray, when the mirror is refused
+# (for a low object, only where no top was seen)
 FOOTPRINT_MAX_HEIGHT = 0.2  # metres: a refused mirror's object up to this tall stands on its seen footprint
 
 
@@ -207,6 +219,15 @@ def seen_points(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: 
     z = depth[v, u]
     pts = np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
     return se3.apply(se3.inv(T_cam_mesh), pts)
+
+
+def column_tops(local: np.ndarray, lo: np.ndarray, shape, voxel: float) -> np.ndarray:
+    """The highest seen point over each (x, y) cell of the grid (-inf where none is)."""
+    idx = np.floor((local[:, :2] - lo[:2]) / voxel + 0.5).astype(int)
+    ok = np.all((idx >= 0) & (idx < np.array(shape[:2])), axis=1)
+    top = np.full(shape[:2], -np.inf)
+    np.maximum.at(top, (idx[ok, 0], idx[ok, 1]), local[ok, 2])
+    return top
 
 
 def footprint(local: np.ndarray, lo: np.ndarray, shape, voxel: float) -> np.ndarray:

@@ -116,3 +116,21 @@ def test_a_hand_can_take_the_reconstructed_hanger_by_its_bar(scene_of):
         planner.propose(mesh, T_world_obj, None, np.eye(4), np.zeros((0, 4, 4)), hand)
         counts[tag] = planner.last_stats["object"]
     assert counts["rgbd"] >= 0.3 * counts["lib"], counts
+
+
+def test_a_low_object_is_solid_under_its_seen_top_and_an_open_one_stays_hollow(scene_of):
+    """insert's book stands edge-on to the slanted view: its mirror is refused, and a 4 cm shell behind
+    the seen face held only half of it (47% off). Solid under its seen top down to the table, it is
+    whole; stack's bowls show their floors from above, so their insides stay open."""
+    from plugins.mesh.rgbd import RgbdMesh
+
+    errors = {}
+    for task_name in ("insert", "stack"):
+        task, cap, prompts, _ = scene_of(task_name)
+        masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+        for n in prompts.objects:
+            mesh = RgbdMesh().reconstruct(cap, masks, n)
+            mesh.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+            errors[n] = mesh_quality({n: mesh}, {})["mesh_volume_err"]
+    assert errors["green book"] < 0.1, errors
+    assert max(errors.values()) < 0.25, errors  # a filled bowl is 2 to 3 times its volume
