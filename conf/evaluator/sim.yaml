@@ -5,3 +5,4 @@ progress_done: 0.95    # the move phase ends once the predicted progress exceeds
 settle_seconds: 1.0    # after the retract, before the success predicate
 speed: 0.12            # m/s of the end effector while following the policy
 observe: camera        # camera: the configured segmenter and an online tracker (tracker=icp) on the rendered camera; sim: the simulator's poses (oracle=observe)
+reanchor_after: 3      # held: the grasp is measured again once the camera sees the object elsewhere in the hand this many steps in a row (0: never)

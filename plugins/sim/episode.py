@@ -2,16 +2,19 @@
 
     approach and grasp : grasp proposals on the object's mesh, filtered by the sphere check at the
                          planned 95%-progress pose and the 4 before it; pre-grasp, straight approach, close
-    object manipulation: observe the object's pose relative to the target's first pose, predict 4 poses,
+    object manipulation: the held object's pose relative to the target's first pose, predict 4 poses,
                          execute the first (its SE(3) change mapped onto the end effector, IK), re-observe;
-                         until the predicted progress exceeds ``progress_done``
+                         until the predicted progress exceeds ``progress_done``. Held, the object's pose
+                         is the hand's times the grasp, re-measured when the camera sees it has moved
+                         in the fingers (``Held``)
     retract and reset  : release (or return the object), back off along the approach, go home, settle;
                          then the task's physical success predicate on the simulator state
 
 Only the robot's handle is robot-specific; it is used through its contract alone.
 Object poses come from an observer (``plugins/sim/observe.py``: the camera with the configured segmenter
 and tracker, or the simulator's truth), in the frames of the meshes the pipeline built (a reconstructed
-mesh has its own frame). When the tracker loses the object, the episode fails with ``track_lost``.
+mesh has its own frame). When the tracker loses the object before the grasp, the episode fails with
+``track_lost``; held, the hand still knows where it is.
 """
 from __future__ import annotations
 
@@ -43,6 +46,7 @@ class Limits:
     settle_seconds: float = 1.0  # after the retract, before the success predicate
     speed: float = 0.12  # m/s of the end effector while following the policy
     observe: str = "camera"  # camera: the segmenter and an online tracker on the camera; sim: the simulator's poses
+    reanchor_after: int = 3  # held: the grasp is measured again once seen elsewhere this many steps in a row (0: never)
 
     def __post_init__(self):
         check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
@@ -50,6 +54,7 @@ class Limits:
         check(self.settle_seconds >= 0.0, "settle_seconds", f"must be >= 0, got {self.settle_seconds}")
         check(self.speed > 0.0, "speed", f"must be > 0, got {self.speed}")
         check(self.observe in ("camera", "sim"), "observe", f"must be 'camera' or 'sim', got '{self.observe}'")
+        check(self.reanchor_after >= 0, "reanchor_after", f"must be >= 0, got {self.reanchor_after}")
 
 
 def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next: np.ndarray, speed: float,
@@ -70,19 +75,62 @@ def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next
     return False
 
 
-def holding(handle: RobotHandle, seen: TruthObserver, T_ee_obj: np.ndarray, tol: float = 0.02) -> bool:
-    """The object is still where the grasp put it in the hand (no slip, not dropped). Judged on its
-    surface: its centre and its ADD-S (where the hand says it is against where it is seen), so a
-    tracker's flip between turns of a near-round object that look alike is not a slip; without a
-    surface, on the position and a turn of under 45 deg."""
-    expected = handle.ee_pose() @ T_ee_obj
-    T = seen.pose("grasp", guess=expected)
-    if getattr(seen, "surface", None) is not None:
-        centre = seen.surface.mean(axis=0)
+def agrees(expected: np.ndarray, T: np.ndarray, surface: np.ndarray | None, tol: float = 0.02) -> bool:
+    """The object seen at ``T`` is where the hand says it is (``expected``). Judged on its surface: its
+    centre and its ADD-S, so a tracker's flip between turns of a near-round object that look alike is
+    not a disagreement; without a surface, on the position and a turn of under 45 deg."""
+    if surface is not None:
+        centre = surface.mean(axis=0)
         shift = np.linalg.norm(se3.apply(expected, centre[None]) - se3.apply(T, centre[None]))
-        return shift < tol and symmetry.surface_distance(expected, T, seen.surface) < tol
-    dt, dr = se3.distance(se3.inv(handle.ee_pose()) @ T, T_ee_obj)
+        return shift < tol and symmetry.surface_distance(expected, T, surface) < tol
+    dt, dr = se3.distance(T, expected)
     return dt < tol and np.degrees(dr) < 45.0
+
+
+@dataclass
+class Held:
+    """The grasped object in the hand. The grasp measured when the fingers closed (``T_ee_obj``) and
+    the arm's forward kinematics say where the object should be; the camera's pose is taken where it
+    agrees with that (it sees a shift within the tolerance), the hand's where it does not, so a
+    tracker that drifts while the fingers and the scene occlude the object neither steers the policy
+    nor ends the episode. Seen elsewhere on ``reanchor_after`` observations in a row, the object has
+    turned or shifted in the fingers, and the grasp is measured again from the seen pose (0: never).
+    It has slipped out when the fingers close past it or lose contact with it (what the gripper itself
+    senses)."""
+
+    T_ee_obj: np.ndarray
+    width: float  # the grasp's planned opening (m)
+    body: int
+    reanchor_after: int
+    off: int = 0  # observations in a row that disagree with the hand
+    reanchored: int = 0
+    unseen: int = 0  # observations the tracker lost
+    disagreed: int = 0
+
+    def dropped(self, handle: RobotHandle) -> bool:
+        return handle.gripper_opening() < 0.3 * self.width or not handle.touching(self.body)
+
+    def pose(self, handle: RobotHandle, seen: TruthObserver, tol: float = 0.02) -> np.ndarray:
+        """Where the held object is now (world)."""
+        expected = handle.ee_pose() @ self.T_ee_obj
+        try:
+            T = seen.pose("grasp", guess=expected)
+        except TrackLost:  # the hand still has it
+            self.unseen += 1
+            return expected
+        if agrees(expected, T, getattr(seen, "surface", None), tol):
+            self.off = 0
+            return T
+        self.off, self.disagreed = self.off + 1, self.disagreed + 1
+        if self.reanchor_after and self.off >= self.reanchor_after:
+            self.T_ee_obj = se3.inv(handle.ee_pose()) @ T
+            self.off, self.reanchored = 0, self.reanchored + 1
+            return T
+        return expected
+
+    def stats(self) -> dict[str, float]:
+        return {"reanchored": float(self.reanchored), "unseen_steps": float(self.unseen),
+                "disagreed_steps": float(self.disagreed)}
 
 
 def on_table(T_world_obj: np.ndarray, mesh: Mesh, table_z: float = 0.0) -> np.ndarray:
@@ -95,7 +143,7 @@ def on_table(T_world_obj: np.ndarray, mesh: Mesh, table_z: float = 0.0) -> np.nd
 
 def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
                        meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits, policy_seed: int):
-    """Grasp the object; ``(T_ee_obj, None)`` when held, else ``(None, failed Episode)``."""
+    """Grasp the object; ``(Held, None)`` when held, else ``(None, failed Episode)``."""
     T_world_target = seen.pose("target")  # observed once: the target stays still
     # at rest, the object stands on the table: a tracker's error in height would sink a flat object's
     # low pinches into the table (or float them), so the seen pose is set down on it
@@ -117,7 +165,11 @@ def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: 
     g, q_pre, _ = chosen
     rec.phase = "approach"
     motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
-    T_grasp = on_table(seen.pose("grasp"), meshes[prompts.grasp]) @ g.T_obj_ee
+    try:
+        T_world_obj = on_table(seen.pose("grasp", guess=T_world_obj), meshes[prompts.grasp])
+    except TrackLost:  # the hand above it hides it: it has not moved since it was seen
+        pass
+    T_grasp = T_world_obj @ g.T_obj_ee
     if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
                                  settle_timeout=0.5):
         return None, Episode(False, "ik_unreachable", 0)
@@ -125,17 +177,22 @@ def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: 
     motion.actuate_gripper(rec.step, handle, close=True, duration=0.6)
     if handle.gripper_opening() < 0.3 * g.width or not handle.touching(grasp_body):
         return None, Episode(False, "grasp_failed", 0, {"opening": handle.gripper_opening()})
-    return se3.inv(handle.ee_pose()) @ seen.pose("grasp"), None
+    planned = handle.ee_pose() @ se3.inv(g.T_obj_ee)  # where the fingers closed on it
+    try:
+        T_world_obj = seen.pose("grasp", guess=planned)
+    except TrackLost:  # the fingers hide it: it is where they closed
+        T_world_obj = planned
+    return Held(se3.inv(handle.ee_pose()) @ T_world_obj, g.width, grasp_body, lim.reanchor_after), None
 
 
-def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, T_ee_obj: np.ndarray,
-               rec: Recorder, lim: Limits) -> tuple[int, Episode | None]:
+def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, held: Held, rec: Recorder,
+               lim: Limits) -> tuple[int, Episode | None]:
     """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode."""
     T_world_target = seen.pose("target")
     rec.phase = "policy"
     steps, progress = 0, 0.0
     for steps in range(1, lim.max_steps + 1):
-        T_world_obj = seen.pose("grasp", guess=handle.ee_pose() @ T_ee_obj)  # held: it moves with the hand
+        T_world_obj = held.pose(handle, seen)
         rel = se3.inv(T_world_target) @ T_world_obj
         pred, progress = policy.predict(rel)
         rec.progress = progress
@@ -146,7 +203,7 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, T
         T_ee_next = T_world_obj_next @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
         if not step_towards(rec, handle, T_ee, T_ee_next, lim.speed):
             return steps, Episode(False, "ik_unreachable", steps, {"progress": progress})
-        if not holding(handle, seen, T_ee_obj):
+        if held.dropped(handle):
             return steps, Episode(False, "slip", steps, {"progress": progress})
     return steps, Episode(False, "timeout", steps, {"progress": progress})
 
@@ -183,19 +240,20 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
     seen = observer(world) if observer is not None else TruthObserver(world, meshes, prompts)
     try:
         T_world_start_seen = seen.pose("grasp")
-        T_ee_obj, failed = approach_and_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim,
-                                              policy_seed)
+        held, failed = approach_and_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim,
+                                          policy_seed)
         if failed:
             return with_track_error(failed, seen)
-        steps, failed = manipulate(seen, handle, policy, T_ee_obj, rec, lim)
+        steps, failed = manipulate(seen, handle, policy, held, rec, lim)
         if failed:
+            failed.final_error.update(held.stats())
             return with_track_error(failed, seen)
     except TrackLost as e:
         log.info("track lost: %s", e)
         return with_track_error(Episode(False, "track_lost", 0, {}), seen)
-    retract(world, handle, task, T_world_start_seen, T_ee_obj, rec, lim)
+    retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim)
     ok, err = success(task, world)
-    return with_track_error(Episode(ok, "" if ok else "predicate_missed", steps, err), seen)
+    return with_track_error(Episode(ok, "" if ok else "predicate_missed", steps, {**err, **held.stats()}), seen)
 
 
 def with_track_error(ep: Episode, seen) -> Episode:

@@ -133,3 +133,32 @@ def test_an_unseen_object_is_a_lost_track(place, grasp):
                                                episodes=1, seed=0, record_video=False, segmenter=Blind(),
                                                tracker=IcpTracker())
     assert res.episodes[0].cause == "track_lost"
+
+
+def test_a_held_object_the_camera_loses_is_carried_by_the_hand(place, grasp):
+    """The tracker loses the mug for good once the fingers close on it: the hand still knows where it is
+    (the arm's kinematics and the grasp), so the episode goes on and succeeds rather than ending in a
+    lost track; the steps it went unseen are counted."""
+    from plugins.tracker.icp import IcpTracker
+
+    class LosesItWhenHeld(IcpTracker):
+        def follow(self, mesh, camera):
+            inner = super().follow(mesh, camera)
+            calls = {"n": 0}
+            update = inner.update
+
+            def lossy(depth, mask, guess=None):
+                calls["n"] += 1
+                T, conf, ok = update(depth, mask, guess=guess)
+                return (T, 0.0, False) if calls["n"] >= 2 else (T, conf, ok)  # 1: before the grasp
+
+            inner.update = lossy
+            return inner
+
+    task, meshes, prompts = place
+    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
+                                               episodes=1, seed=0, record_video=False,
+                                               segmenter=ColorSegmenter(), tracker=LosesItWhenHeld())
+    (ep,) = res.episodes
+    assert ep.success, ep
+    assert ep.final_error["unseen_steps"] >= 5, ep.final_error

@@ -1,26 +1,13 @@
-"""The slip check judges the held object's surface: a tracker's flip of a round object about its axis
-is not a slip; the object a centimetre and more off the hand is."""
+"""The in-hand check judges the held object's surface: a tracker's flip of a round object about its axis
+does not disagree with the hand; the object a centimetre and more off the hand does."""
 import numpy as np
 
 from plugins.sim import objects
-from plugins.sim.episode import holding
+from plugins.sim.episode import agrees
 from plugins.sim.observe import surface_points
 from registry import se3
 from registry.artifacts import Mesh
 from tests.perception.conftest import load_task
-
-
-class Hand:
-    def ee_pose(self):
-        return se3.trans(0.5, 0.0, 0.3)
-
-
-class Seen:
-    def __init__(self, T, surface):
-        self.T, self.surface = T, surface
-
-    def pose(self, role, guess=None):
-        return self.T
 
 
 def _surface(task: str) -> np.ndarray:
@@ -28,11 +15,66 @@ def _surface(task: str) -> np.ndarray:
     return surface_points(Mesh("g", np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)))
 
 
-def test_a_flip_about_a_round_objects_axis_is_not_a_slip_but_a_shift_is():
-    hand, T_ee_obj = Hand(), se3.trans(z=0.1)
-    held = hand.ee_pose() @ T_ee_obj
+def test_a_flip_about_a_round_objects_axis_agrees_with_the_hand_but_a_shift_does_not():
+    held = se3.trans(0.5, 0.0, 0.4)
     bowl = _surface("stack")
-    assert holding(hand, Seen(held @ se3.rot("z", np.radians(70)), bowl), T_ee_obj)  # 70 deg about its axis
-    assert not holding(hand, Seen(se3.trans(x=0.03) @ held, bowl), T_ee_obj)
+    assert agrees(held, held @ se3.rot("z", np.radians(70)), bowl)  # 70 deg about its axis
+    assert not agrees(held, se3.trans(x=0.03) @ held, bowl)
     hanger = _surface("hang")  # not round: the same turn moves its surface by centimetres
-    assert not holding(hand, Seen(held @ se3.rot("z", np.radians(70)), hanger), T_ee_obj)
+    assert not agrees(held, held @ se3.rot("z", np.radians(70)), hanger)
+    assert agrees(held, se3.trans(x=0.005) @ held, None) and not agrees(held, se3.trans(x=0.03) @ held, None)
+
+
+class Hand:
+    def __init__(self):
+        self.T, self.opening, self.contact = se3.trans(0.5, 0.0, 0.3), 0.05, True
+
+    def ee_pose(self):
+        return self.T
+
+    def gripper_opening(self):
+        return self.opening
+
+    def touching(self, body):
+        return self.contact
+
+
+class Seen:
+    """Reports the poses it is given, one per call (None: the track is lost)."""
+
+    surface = None
+
+    def __init__(self, poses):
+        self.poses = list(poses)
+
+    def pose(self, role, guess=None):
+        from plugins.sim.observe import TrackLost
+
+        T = self.poses.pop(0)
+        if T is None:
+            raise TrackLost("hidden")
+        return T
+
+
+def test_held_object_follows_the_hand_through_a_tracker_glitch_and_a_lost_track_then_the_seen_shift():
+    from plugins.sim.episode import Held
+
+    hand, T_ee_obj = Hand(), se3.trans(z=0.1)
+    held = Held(T_ee_obj, width=0.05, body=0, reanchor_after=3)
+    there = hand.ee_pose() @ T_ee_obj
+    shifted = se3.trans(x=0.03) @ there
+    near = se3.trans(x=0.004) @ there
+    seen = Seen([near, shifted, None, there, shifted, shifted, shifted])
+    assert np.allclose(held.pose(hand, seen), near)  # agrees: the camera's pose
+    assert np.allclose(held.pose(hand, seen), there)  # a one-off 3 cm jump: the hand's
+    assert np.allclose(held.pose(hand, seen), there)  # lost: the hand's
+    assert np.allclose(held.pose(hand, seen), there)
+    assert np.allclose(held.pose(hand, seen), there) and np.allclose(held.pose(hand, seen), there)
+    assert np.allclose(held.pose(hand, seen), shifted)  # three in a row: it moved in the fingers
+    assert np.allclose(held.T_ee_obj, se3.inv(hand.ee_pose()) @ shifted)
+    assert held.stats() == {"reanchored": 1.0, "unseen_steps": 1.0, "disagreed_steps": 4.0}
+    assert not held.dropped(hand)
+    hand.opening = 0.005  # the fingers closed past it
+    assert held.dropped(hand)
+    hand.opening, hand.contact = 0.05, False
+    assert held.dropped(hand)
