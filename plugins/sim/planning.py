@@ -63,11 +63,13 @@ def grasp_branches(handle: RobotHandle, T_ee: np.ndarray, extra_seeds: int) -> l
 
 
 def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, max_tries: int = 64,
-                 near_home: float = 1.6, branch_tries: int = 16, extra_seeds: int = 3):
+                 near_home: float = 1.6, branch_tries: int = 64, extra_seeds: int = 10):
     """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches in a
     configuration near home (a far IK branch means a long, slow swing of the whole arm) without the arm
     touching anything at them (``avoid(q)``); failing that, the reachable one nearest home. The best
-    ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches.
+    ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches: the branch IK finds from
+    home can sit at a joint limit, from where the arm cannot follow the path (place on the panda: 4
+    more seeds left 0 of 52 grasps of a start carriable, 11 left 26).
     Returns ``(grasp, q_pregrasp, q_grasp)`` or None."""
     fallback = None
     for i, g in enumerate(grasps[:max_tries]):
