@@ -8,9 +8,10 @@
    mirror is the stated assumption that completes the unseen back: **the object is mirror-symmetric about
    the vertical plane through its visible rim, across the camera's horizontal viewing direction** (the
    seed completes single views the same way). Where the mirror would cut away what was seen (a flat
-   or lopsided object), a low object is instead solid under each seen part of its top, down to the
-   table (a second stated assumption: **no overhang hides empty space under a seen top**), and a thin
-   shell behind the seen surface elsewhere. The support plane is fitted (RANSAC, open3d) to the RGB-D
+   or lopsided object), a low object stands on its seen footprint; a closed one (its footprint encloses
+   no unseen inside) is solid under each seen part of its top, down to the table (a second stated
+   assumption: **no overhang hides empty space under a seen top**), an open one and the rest a thin
+   shell behind the seen surface. The support plane is fitted (RANSAC, open3d) to the RGB-D
    depth of the same scene, so "vertical" needs no calibration;
 4. its surface by marching cubes (scikit-image), closed by construction, lightly smoothed (Taubin) and
    decimated (open3d's quadric decimation).
@@ -195,19 +196,23 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     # side, where no grasp finds a face parallel to its near one). A tall one's walls hide their depth
     # (a rack's post seen from the front): there the thickness alone bounds it
     pts = seen_points(depth, mask, K, T_cam_mesh)
+    cells = footprint(pts, lo, shape, voxel)
+    if opening(cells) >= OPENING_CELLS:  # a container: its rim rings an inside the view does not show
+        return thin & cells[:, :, None], lo
+    # a closed one is solid under each seen part of its top down to the table, however far behind the
+    # seen surface (a book standing edge-on is deeper along the slanted ray than the thickness); over
+    # cells nothing was seen from, the thickness bounds it
     top = column_tops(pts, lo, shape, voxel)
-    # under a seen top the object is solid down to the table, however far behind the seen surface (a
-    # book standing edge-on is thicker along the slanted ray than the thickness); an open container's
-    # inside shows its floor there, so it stays hollow. Columns nothing was seen over keep the thickness
     z = grid[:, 2].reshape(shape)
     under_top = seen & (z <= top[:, :, None] + voxel)
     solid = np.where(np.isfinite(top)[:, :, None], under_top, thin)
-    return solid & footprint(pts, lo, shape, voxel)[:, :, None], lo
+    return solid & cells[:, :, None], lo
 
 
 MIRROR_KEEPS = 0.9  # share of the observed points the mirrored solid must still contain
 REFUSED_THICKNESS = 0.04  # metres behind the seen surface, along the ray, when the mirror is refused
-# (for a low object, only where no top was seen)
+# (for a low closed object, only where no top was seen)
+OPENING_CELLS = 4  # a refused mirror's low object whose footprint encloses this many cells is open
 FOOTPRINT_MAX_HEIGHT = 0.2  # metres: a refused mirror's object up to this tall stands on its seen footprint
 
 
@@ -219,6 +224,13 @@ def seen_points(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: 
     z = depth[v, u]
     pts = np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
     return se3.apply(se3.inv(T_cam_mesh), pts)
+
+
+def opening(cells: np.ndarray) -> int:
+    """Cells the footprint encloses without covering: a container's inside, hidden behind its near rim."""
+    import scipy.ndimage as ndi
+
+    return int((ndi.binary_fill_holes(cells) & ~cells).sum())
 
 
 def column_tops(local: np.ndarray, lo: np.ndarray, shape, voxel: float) -> np.ndarray:
