@@ -101,17 +101,25 @@ def test_noise_follows_the_reset_seed_alone():
     assert np.allclose(KeyframePolicy(task).predict(goal_pose(task))[0], goal_pose(task))
 
 
-def test_gantry_places_the_mug_seeing_it_through_the_camera(place, grasp):
-    """The same episode observed as a robot would: the camera rendered each step, the colour segmenter
-    and the ICP tracker (the gripper occludes the mug for real); it still succeeds, and the tracked
-    position stays within a centimetre of the truth."""
+def camera_episode(place, grasp, segmenter=None, tracker=None):
+    """One place episode on the gantry with the oracle policy, seen through the camera (default: the
+    colour segmenter and the ICP tracker)."""
     from plugins.tracker.icp import IcpTracker
 
     task, meshes, prompts = place
     res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
                                                episodes=1, seed=0, record_video=False,
-                                               segmenter=ColorSegmenter(), tracker=IcpTracker())
+                                               segmenter=segmenter or ColorSegmenter(),
+                                               tracker=tracker or IcpTracker())
     (ep,) = res.episodes
+    return ep
+
+
+def test_gantry_places_the_mug_seeing_it_through_the_camera(place, grasp):
+    """The same episode observed as a robot would: the camera rendered each step, the colour segmenter
+    and the ICP tracker (the gripper occludes the mug for real); it still succeeds, and the tracked
+    position stays within a centimetre of the truth."""
+    ep = camera_episode(place, grasp)
     assert ep.success, ep
     assert ep.final_error["track_err_m"] < 0.01, ep.final_error
 
@@ -126,13 +134,7 @@ class Blind(ColorSegmenter):
 
 
 def test_an_unseen_object_is_a_lost_track(place, grasp):
-    from plugins.tracker.icp import IcpTracker
-
-    task, meshes, prompts = place
-    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
-                                               episodes=1, seed=0, record_video=False, segmenter=Blind(),
-                                               tracker=IcpTracker())
-    assert res.episodes[0].cause == "track_lost"
+    assert camera_episode(place, grasp, segmenter=Blind()).cause == "track_lost"
 
 
 def test_a_held_object_the_camera_loses_is_carried_by_the_hand(place, grasp):
@@ -155,10 +157,6 @@ def test_a_held_object_the_camera_loses_is_carried_by_the_hand(place, grasp):
             inner.update = lossy
             return inner
 
-    task, meshes, prompts = place
-    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
-                                               episodes=1, seed=0, record_video=False,
-                                               segmenter=ColorSegmenter(), tracker=LosesItWhenHeld())
-    (ep,) = res.episodes
+    ep = camera_episode(place, grasp, tracker=LosesItWhenHeld())
     assert ep.success, ep
     assert ep.final_error["unseen_steps"] >= 5, ep.final_error
