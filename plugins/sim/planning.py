@@ -63,16 +63,21 @@ def grasp_branches(handle: RobotHandle, T_ee: np.ndarray, extra_seeds: int) -> l
 
 
 def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, max_tries: int = 64,
-                 near_home: float = 1.6, branch_tries: int = 64, extra_seeds: int = 10):
-    """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches in a
-    configuration near home (a far IK branch means a long, slow swing of the whole arm) without the arm
-    touching anything at them (``avoid(q)``); failing that, the reachable one nearest home. The best
-    ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches: the branch IK finds from
-    home can sit at a joint limit, from where the arm cannot follow the path (place on the panda: 4
-    more seeds left 0 of 52 grasps of a start carriable, 11 left 26).
+                 near_home: float = 1.6, branch_tries: int = 64, extra_seeds: int = 10, score_tie: float = 0.1):
+    """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches and can
+    follow the path between without touching anything at them (``avoid(q)``), preferring a configuration
+    near home (a far IK branch means a long swing of the whole arm): among the carriable grasps scored
+    within ``score_tie`` of the best carriable one, the first reached near home, else the one nearest
+    home. A grasp scored lower is not taken for being nearer home: on the panda, place's best grasps
+    (across the mug, 6.6 cm) were carriable only on a far branch, and the near-home rule went down the
+    list to a 1.4 cm pinch of the wall, which a centimetre of tracking error misses (9 of 20 episodes).
+    The best ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches: the branch IK
+    finds from home can sit at a joint limit, from where the arm cannot follow the path.
     Returns ``(grasp, q_pregrasp, q_grasp)`` or None."""
-    fallback = None
+    fallback, top = None, None
     for i, g in enumerate(grasps[:max_tries]):
+        if top is not None and g.score < top - score_tie:
+            break
         T_ee = T_world_obj @ g.T_obj_ee
         for q_grasp in grasp_branches(handle, T_ee, extra_seeds if i < branch_tries else 0):
             q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
@@ -81,6 +86,7 @@ def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, ma
             q_final = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path_world])
             if q_final is None or any(avoid(q) for q in (q_pre, q_grasp, q_final)):
                 continue
+            top = g.score if top is None else top
             reach = float(np.abs(q_pre - handle.home_q).max())
             if reach < near_home:
                 return g, q_pre, q_grasp

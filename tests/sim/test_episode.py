@@ -103,21 +103,30 @@ def test_choose_grasp_checks_the_path_and_pregrasp():
 
 
 def test_choose_grasp_falls_back_to_the_one_nearest_home():
-    """No grasp in a configuration near home (``near_home`` m/rad of any joint): the reachable one whose
-    pre-grasp is nearest home, whatever its rank."""
+    """No grasp in a configuration near home (``near_home`` m/rad of any joint): of the reachable grasps
+    scored within ``score_tie`` of the best reachable one, the one whose pre-grasp is nearest home; a
+    grasp scored lower is not taken for being nearer home."""
     h = ToyHandle(reach=10.0)
     obj = se3.trans(2.0, 0.0, 0.0)
-    grasps = [grasp_at(1.5, 3.0), grasp_at(0.0, 2.0), grasp_at(0.8, 1.0)]  # hands at x = 3.5, 2.0, 2.8
+    grasps = [grasp_at(1.5, 3.0), grasp_at(0.0, 2.95), grasp_at(0.8, 2.9)]  # hands at x = 3.5, 2.0, 2.8
     g, q_pre, _ = choose_grasp(h, grasps, obj, np.stack([obj]), never, near_home=1.6)
     assert g is grasps[1]
     assert np.abs(q_pre - h.home_q).max() >= 1.6
     # with a looser bound the best-scored one is near enough
     g, _, _ = choose_grasp(h, grasps, obj, np.stack([obj]), never, near_home=10.0)
     assert g is grasps[0]
-    # a near-home grasp, even ranked last, beats the fallback
-    grasps.append(grasp_at(-1.0, 0.5))  # hand at x = 1.0
-    g, _, _ = choose_grasp(h, grasps, obj, np.stack([obj]), never, near_home=1.6)
-    assert g is grasps[3]
+    # a near-home grasp within the tie beats the fallback
+    near = grasps + [grasp_at(-1.0, 2.92)]  # hand at x = 1.0
+    g, _, _ = choose_grasp(h, near, obj, np.stack([obj]), never, near_home=1.6)
+    assert g is near[3]
+    # ... but not one scored far below the best: the best band's nearest-home grasp is kept
+    far_below = grasps + [grasp_at(-1.0, 1.0)]
+    g, _, _ = choose_grasp(h, far_below, obj, np.stack([obj]), never, near_home=1.6)
+    assert g is grasps[1]
+    # the band is measured from the best grasp the arm can carry, not the best proposed
+    h_cut = ToyHandle(reach=10.0, unreachable=lambda T: T[0, 3] > 3.0)  # the first grasp's hand is out of reach
+    g, _, _ = choose_grasp(h_cut, far_below, obj, np.stack([obj]), never, near_home=1.6, score_tie=0.01)
+    assert g is grasps[1]
 
 
 def test_reachable_along_subdivides_and_rejects_jumps():
@@ -184,7 +193,7 @@ def test_cause_grasp_failed_without_grasps(place):
     pol = KeyframePolicy(task)
     ep = run(task, meshes, prompts, pol, NoGrasps())
     assert (ep.success, ep.cause, ep.steps) == (False, "grasp_failed", 0)
-    assert ep.final_error == {"grasps": 0.0}
+    assert ep.final_error == {"grasps": 0.0, "grasp_attempts": 1.0}
 
 
 def test_cause_ik_unreachable_when_sent_out_of_reach(place, grasp):

@@ -160,3 +160,39 @@ def test_a_held_object_the_camera_loses_is_carried_by_the_hand(place, grasp):
     ep = camera_episode(place, grasp, tracker=LosesItWhenHeld())
     assert ep.success, ep
     assert ep.final_error["unseen_steps"] >= 5, ep.final_error
+
+
+class MissesFirst:
+    """The real planner's grasps, led by one 8 cm above the mug: the fingers close on air."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def propose(self, mesh, T_world_obj, *args):
+        from registry.artifacts import Grasp
+
+        grasps = self.inner.propose(mesh, T_world_obj, *args)
+        if not grasps:
+            return grasps
+        best = grasps[0]
+        air = Grasp(T_obj_ee=se3.trans(z=0.08) @ best.T_obj_ee, width=best.width, score=best.score + 1.0)
+        return [air] + grasps
+
+
+def test_fingers_that_close_on_nothing_back_off_and_grasp_another_way(place, grasp):
+    """The first grasp closes on air: with one attempt the episode ends there (grasp_failed); with more,
+    the hand backs off and takes the next grasp (never the missed one again) and the episode succeeds,
+    recording the attempts."""
+    task, meshes, prompts = place
+    missing = MissesFirst(grasp)
+
+    def run(attempts):
+        res = evaluator(grasp_attempts=attempts).evaluate(task, gantry(), KeyframePolicy(task), missing, meshes,
+                                                          prompts, episodes=1, seed=0, record_video=False)
+        return res.episodes[0]
+
+    once = run(1)
+    assert not once.success and once.cause == "grasp_failed", once
+    again = run(3)
+    assert again.success, again
+    assert again.final_error["grasp_attempts"] == 2.0, again.final_error

@@ -72,7 +72,7 @@ def test_held_object_follows_the_hand_through_a_tracker_glitch_and_a_lost_track_
     assert np.allclose(held.pose(hand, seen), there) and np.allclose(held.pose(hand, seen), there)
     assert np.allclose(held.pose(hand, seen), shifted)  # three in a row: it moved in the fingers
     assert np.allclose(held.T_ee_obj, se3.inv(hand.ee_pose()) @ shifted)
-    assert held.stats() == {"reanchored": 1.0, "unseen_steps": 1.0, "disagreed_steps": 4.0}
+    assert held.stats() == {"reanchored": 1.0, "unseen_steps": 1.0, "disagreed_steps": 4.0, "grasp_attempts": 1.0}
     assert not held.dropped(hand)
     hand.opening = 0.005  # the fingers closed past it
     assert held.dropped(hand)
