@@ -122,7 +122,9 @@ def test_killed_run_resumes_then_cached_rerun_then_policy_change(workdir):
 
 def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
     root, env = workdir
-    args = TINY + ["filter=every_other", "hydra.searchpath=[pkg://marionette_extra.conf]"]
+    # what is checked is the filter's verdict: the policy and the evaluation after it as short as they go
+    args = TINY + ["filter=every_other", "hydra.searchpath=[pkg://marionette_extra.conf]", "policy.train_steps=20",
+                   "policy.warmup_steps=5", "eval.episodes=1", "eval.record_video=false"]
     out = _train(root, args, env)
     assert out.returncode == 0, out.stderr[-4000:]
     assert "demos kept: 2/4" in out.stdout and "every_other: odd scene" in out.stdout
