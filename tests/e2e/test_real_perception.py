@@ -3,6 +3,8 @@ sealed, on a tiny config in a fresh directory: no plugin but the sim stand-ins r
 run on Dask workers gives the local runner's artifacts."""
 import re
 
+import pytest
+
 from flows.faults import artifact_content
 from tests.e2e.conftest import train as _train
 
@@ -26,6 +28,7 @@ def test_the_real_perception_reads_no_truth(plain_workdir):
     assert "Traceback" not in oracle.stderr, oracle.stderr[-4000:]  # a node's bad input is one line, not Prefect's log
 
 
+@pytest.mark.slow  # 150 s (run with -m slow); the Dask runner on a toy DAG stays in the default run (tests/flows/test_runners.py)
 def test_the_real_perception_on_dask_workers_gives_the_local_runs_artifacts(plain_workdir):
     """Determinism across runners with every stage real: the small real-perception run on a local Dask
     cluster, in a fresh directory, has the keys and the contents of the local runner's run above."""

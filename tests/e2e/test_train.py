@@ -14,7 +14,9 @@ import pytest
 from flows.faults import SMALL, artifact_content
 from tests.e2e.conftest import train as _train
 
-TINY = [*SMALL, "eval.record_video=true"]  # the fault harness's small config
+# the fault harness's small config, one episode and a shorter training (what these tests check is the
+# cache, the resume and the keys, not the policy)
+TINY = [*SMALL, "eval.record_video=true", "eval.episodes=1", "policy.train_steps=100"]
 
 
 def _extra_plugin(root: Path) -> Path:
@@ -101,7 +103,7 @@ def test_killed_run_resumes_then_cached_rerun_then_policy_change(workdir):
     assert not list((root / ".marionette" / "artifacts").rglob("*.tmp")), "half-written entries left"
     cold = _train(root, TINY, env)
     assert cold.returncode == 0, cold.stderr[-4000:]
-    assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/2\)", cold.stdout)
+    assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/1\)", cold.stdout)
     assert re.search(r"mlflow run id: [0-9a-f]{32}", cold.stdout)
     hits, runs = _hits(cold.stdout)
     assert runs > 10 and hits >= 3  # capture, prompts and the finished videos came from the cache
@@ -146,7 +148,7 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
     outs = [p.communicate(timeout=1200) for p in procs]
     for p, (out, err) in zip(procs, outs):
         assert p.returncode == 0, err[-4000:]
-        assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/2\)", out)
+        assert re.search(r"success rate \(place, panda\): [0-9.]+ \(\d/1\)", out)
     first, second = root / ".marionette" / "artifacts", fresh / ".marionette" / "artifacts"
     entries = sorted(second.glob("*/*.joblib"))
     assert len({p.parent.name for p in entries}) >= 10
