@@ -1,8 +1,9 @@
 """Closed-loop use of a trained SPOT policy: EMA weights, DDIM sampling, one episode at a time.
 
-One call (encoder, every step's FiLM parameters, the ten DDIM steps with diffusers' own scheduler step,
-the progress head) is traced once into a frozen TorchScript graph (``Sampler``): at batch 1 the network
-is small enough that Python's and the dispatcher's per-layer overhead was most of a call's time."""
+One call (encoder, every step's FiLM parameters, the ten DDIM steps, the progress head) is traced once
+into a frozen TorchScript graph (``Sampler``): at batch 1 the network is small enough that Python's and
+the dispatcher's per-layer overhead was most of a call's time. The DDIM update is diffusers' (eta 0),
+reduced to three weights per step computed from its scheduler (``ddim_coefficients``)."""
 from __future__ import annotations
 
 import warnings
@@ -27,15 +28,18 @@ class Sampler(nn.Module):
         super().__init__()
         self.net, self.scheduler, self.timesteps = net, scheduler, timesteps
         self.register_buffer("t", torch.as_tensor(timesteps))
+        self.register_buffer("coef", ddim_coefficients(scheduler, timesteps))
+        self.clip = float(scheduler.config.clip_sample_range) if scheduler.config.clip_sample else None
 
     def forward(self, obs_n: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         feat = self.net.encode(obs_n)
         # FiLM parameters of all DDIM steps in one batched pass, then one trunk pass per step
         films = self.net.unet.condition(self.t, feat.expand(len(self.timesteps), -1))
         x = noise
-        for i, t in enumerate(self.timesteps):
+        for i in range(len(self.timesteps)):
             out = self.net.unet.denoise(x, [f[i:i + 1] for f in films])
-            x = self.scheduler.step(out, t, x).prev_sample
+            x0 = out if self.clip is None else out.clamp(-self.clip, self.clip)
+            x = self.coef[i, 0] * x0 + self.coef[i, 1] * out + self.coef[i, 2] * x
         return x, self.net.progress_logit(feat)
 
     def compiled(self, n_obs_steps: int, horizon: int) -> torch.jit.ScriptModule:
@@ -46,7 +50,25 @@ class Sampler(nn.Module):
                    torch.zeros(1, horizon, POSE_DIM, device=self.t.device))
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", torch.jit.TracerWarning)  # shapes and timesteps are fixed here
-            return torch.jit.freeze(torch.jit.trace(self.eval(), example, check_trace=False))
+            self.eval()(*example)  # fills the layers' matrix caches: the trace takes them as constants
+            return torch.jit.freeze(torch.jit.trace(self, example, check_trace=False))
+
+
+def ddim_coefficients(scheduler, timesteps: list[int]) -> torch.Tensor:
+    """Deterministic DDIM (eta 0) with the clean sample predicted is linear in three things: the clipped
+    prediction, the prediction and the sample. Per step, their weights (T x 3) from the scheduler's own
+    ``alphas_cumprod``: three operations a step instead of the scheduler's few dozen (a test checks
+    them against ``scheduler.step``)."""
+    ac = scheduler.alphas_cumprod.double()
+    stride = scheduler.config.num_train_timesteps // scheduler.num_inference_steps
+    rows = []
+    for t in timesteps:
+        a_t = ac[t]
+        a_prev = ac[t - stride] if t - stride >= 0 else torch.as_tensor(scheduler.final_alpha_cumprod).double()
+        # x_prev = sqrt(a_prev) x0 + sqrt(1 - a_prev) eps, eps = (x_t - sqrt(a_t) out) / sqrt(1 - a_t)
+        k = (1 - a_prev).sqrt() / (1 - a_t).sqrt()
+        rows.append(torch.stack([a_prev.sqrt(), -k * a_t.sqrt(), k]))
+    return torch.stack(rows).float()
 
 
 class SpotRunner(PolicyRunner):

@@ -32,30 +32,93 @@ class SinusoidalPosEmb(nn.Module):
         return torch.cat([arg.sin(), arg.cos()], dim=-1)
 
 
-class ShortConv1d(nn.Conv1d):
-    """A "same" Conv1d that knows a length-1 input only meets the kernel's centre tap.
+class _Matmul:
+    """A convolution of the U-Net's short sequences computed as one matrix product of the input's sliding
+    windows (``unfold``) with a matrix made of the weight's taps.
 
-    The deepest levels of a short horizon run at length 1 (H = 4: 4 -> 2 -> 1), where a kernel-5
-    convolution multiplies four of its five taps by zero padding. There the layer is a matrix product
-    with the centre tap: the same output (and gradients), at a fraction of the cost."""
+    At batch 1 and lengths 4, 2 and 1 (H = 4) the convolution kernels' own overhead was most of a policy
+    step, and at the deepest levels most of a kernel-5 convolution's taps meet only zero padding. The
+    product gives the same output and gradients (``tests/policy/test_dataset.py``), several times faster
+    on CPU; at inference the matrix is built once per input length and kept."""
+
+    def matrix(self, length: int) -> torch.Tensor:
+        if torch.is_grad_enabled():
+            return self.build_matrix(length)
+        w = self.weight
+        key = (w.data_ptr(), w._version, w.device, w.dtype)
+        cache = self.__dict__.setdefault("_matrix_cache", {})
+        hit = cache.get(length)
+        # a trace sees other pointers and versions: compiling fills the cache just before it
+        if hit is None or (hit[0] != key and not torch.jit.is_tracing()):
+            hit = cache[length] = (key, self.build_matrix(length).contiguous())
+        return hit[1]
+
+
+class ShortConv1d(_Matmul, nn.Conv1d):
+    """A "same" Conv1d: windows of the taps that meet data at this length times those taps' weights."""
 
     def __init__(self, c_in: int, c_out: int, kernel_size: int):
         super().__init__(c_in, c_out, kernel_size, padding=kernel_size // 2)
-        self._centre_cache: tuple | None = None
 
-    def _centre(self) -> torch.Tensor:
-        w = self.weight
-        if torch.is_grad_enabled():
-            return w[..., self.kernel_size[0] // 2]
-        key = (w.data_ptr(), w._version, w.device, w.dtype)
-        if self._centre_cache is None or self._centre_cache[0] != key:
-            self._centre_cache = (key, w[..., self.kernel_size[0] // 2].contiguous())
-        return self._centre_cache[1]
+    def taps(self, length: int) -> tuple[int, int]:
+        """The kernel taps ``lo:hi`` that meet the input at this length (the others see padding only)."""
+        k = self.kernel_size[0]
+        c = k // 2
+        return max(0, c - length + 1), min(k, c + length)
+
+    def build_matrix(self, length: int) -> torch.Tensor:
+        """(taps * C_in) x C_out, tap-major."""
+        lo, hi = self.taps(length)
+        return self.weight[:, :, lo:hi].permute(2, 1, 0).reshape(-1, self.out_channels)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if x.shape[-1] == 1:
-            return F.linear(x[..., 0], self._centre(), self.bias).unsqueeze(-1)
-        return super().forward(x)
+        B, L = x.shape[0], int(x.shape[-1])  # an int: under a trace the size is a tensor
+        lo, hi = self.taps(L)
+        pad = self.kernel_size[0] // 2 - lo
+        return _apply(F.pad(x, (pad, pad)).unfold(2, hi - lo, 1), self.matrix(L), self.bias, B)
+
+
+class Downsample1d(_Matmul, nn.Conv1d):
+    """Halves the length: kernel 3, stride 2, padding 1."""
+
+    def __init__(self, channels: int):
+        super().__init__(channels, channels, 3, 2, 1)
+
+    def build_matrix(self, length: int) -> torch.Tensor:
+        return self.weight.permute(2, 1, 0).reshape(-1, self.out_channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _apply(F.pad(x, (1, 1)).unfold(2, 3, 2), self.matrix(int(x.shape[-1])), self.bias, x.shape[0])
+
+
+class Upsample1d(_Matmul, nn.ConvTranspose1d):
+    """Doubles the length: transposed kernel 4, stride 2, padding 1. Output ``2m`` is ``x[m] W1 + x[m-1] W3``
+    and output ``2m + 1`` is ``x[m] W2 + x[m+1] W0``: one product of the windows ``x[m-1 : m+2]`` with a
+    matrix of six weight blocks gives both."""
+
+    def __init__(self, channels: int):
+        super().__init__(channels, channels, 4, 2, 1)
+
+    def build_matrix(self, length: int) -> torch.Tensor:
+        w = self.weight  # C_in x C_out x 4
+        zero = torch.zeros_like(w[:, :, 0])
+        rows = [torch.cat([w[:, :, 3], zero], 1),  # x[m-1]: even outputs only
+                torch.cat([w[:, :, 1], w[:, :, 2]], 1),  # x[m]
+                torch.cat([zero, w[:, :, 0]], 1)]  # x[m+1]: odd outputs only
+        return torch.cat(rows, 0)  # 3 C_in x 2 C_out
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        B, L = x.shape[0], int(x.shape[-1])
+        windows = F.pad(x, (1, 1)).unfold(2, 3, 1).permute(0, 2, 3, 1).reshape(B * L, -1)
+        y = torch.addmm(self.bias.repeat(2), windows, self.matrix(L))  # B L x (2 C_out)
+        return y.reshape(B, 2 * L, -1).transpose(1, 2)
+
+
+def _apply(windows: torch.Tensor, matrix: torch.Tensor, bias: torch.Tensor, batch: int) -> torch.Tensor:
+    """``windows`` B x C x L x taps (from ``unfold``) times the tap-major matrix, plus the bias -> B x C_out x L."""
+    L = windows.shape[2]
+    y = torch.addmm(bias, windows.permute(0, 2, 3, 1).reshape(batch * L, -1), matrix)
+    return y.reshape(batch, L, -1).transpose(1, 2)
 
 
 class Conv1dBlock(nn.Sequential):
@@ -105,6 +168,7 @@ class ConditionalUnet1D(nn.Module):
         down_dims: tuple[int, ...] = (128, 256, 384),
         kernel_size: int = 5,
         n_groups: int = 8,
+        blocks_per_level: int = 1,
     ):
         super().__init__()
         d = diffusion_step_embed_dim
@@ -119,22 +183,24 @@ class ConditionalUnet1D(nn.Module):
         def block(a, b):
             return FiLMResBlock1D(a, b, cond_dim, kernel_size, n_groups)
 
+        def blocks(a, b):  # the first block changes the width, the others keep it
+            return nn.ModuleList([block(a, b)] + [block(b, b) for _ in range(blocks_per_level - 1)])
+
         self.down = nn.ModuleList()
+        self.downsample = nn.ModuleList()
         for i, (a, b) in enumerate(levels):
-            last = i == len(levels) - 1
-            self.down.append(nn.ModuleList([
-                block(a, b), block(b, b), nn.Identity() if last else nn.Conv1d(b, b, 3, 2, 1)
-            ]))
+            self.down.append(blocks(a, b))
+            self.downsample.append(nn.Identity() if i == len(levels) - 1 else Downsample1d(b))
         mid = down_dims[-1]
-        self.mid = nn.ModuleList([block(mid, mid), block(mid, mid)])
+        self.mid = blocks(mid, mid)
         self.up = nn.ModuleList()
+        self.upsample = nn.ModuleList()
         for a, b in reversed(levels[1:]):
-            self.up.append(nn.ModuleList([
-                block(2 * b, a), block(a, a), nn.ConvTranspose1d(a, a, 4, 2, 1)
-            ]))
+            self.up.append(blocks(2 * b, a))
+            self.upsample.append(Upsample1d(a))
         self.final = nn.Sequential(
             Conv1dBlock(down_dims[0], down_dims[0], kernel_size, n_groups),
-            nn.Conv1d(down_dims[0], input_dim, 1),
+            ShortConv1d(down_dims[0], input_dim, 1),
         )
         self.blocks = [m for m in self.modules() if isinstance(m, FiLMResBlock1D)]  # network order
 
@@ -157,15 +223,18 @@ class ConditionalUnet1D(nn.Module):
             x = F.pad(x, (0, pad), mode="replicate")
         films = iter(films)
         skips = []
-        for res0, res1, downsample in self.down:
-            x = res1(res0(x, next(films)), next(films))
+        for level, downsample in zip(self.down, self.downsample):
+            for res in level:
+                x = res(x, next(films))
             skips.append(x)
             x = downsample(x)
         for res in self.mid:
             x = res(x, next(films))
-        for res0, res1, upsample in self.up:
+        for level, upsample in zip(self.up, self.upsample):
             x = torch.cat([x, skips.pop()], dim=1)
-            x = upsample(res1(res0(x, next(films)), next(films)))
+            for res in level:
+                x = res(x, next(films))
+            x = upsample(x)
         x = self.final(x)
         return x[..., :H].transpose(1, 2)
 

@@ -7,7 +7,10 @@ from plugins.policy.dataset import (
 )
 from plugins.policy.ema import EMA
 from plugins.policy.normalizer import PoseNormalizer
-from plugins.policy.unet1d import ConditionalUnet1D, ShortConv1d
+from plugins.policy.net import inference_scheduler
+from plugins.policy.options import SpotOptions
+from plugins.policy.runner import ddim_coefficients
+from plugins.policy.unet1d import ConditionalUnet1D, Downsample1d, ShortConv1d, Upsample1d
 from registry.artifacts import Demo
 from registry.se3 import make, to_pose7
 from tests.policy.synth import GOAL, make_demos
@@ -117,21 +120,63 @@ def test_normalizer_round_trip():
 
 def test_short_conv_equals_plain_conv():
     torch.manual_seed(0)
-    c = ShortConv1d(16, 8, 5)
-    for L in (1, 2, 4):
-        x = torch.randn(3, 16, L, requires_grad=True)
-        ref = torch.nn.functional.conv1d(x, c.weight, c.bias, padding=2)
-        torch.testing.assert_close(c(x), ref)
-        with torch.no_grad():
+    for k in (5, 1):
+        c = ShortConv1d(16, 8, k)
+        for L in (1, 2, 4, 9):
+            x = torch.randn(3, 16, L, requires_grad=True)
+            ref = torch.nn.functional.conv1d(x, c.weight, c.bias, padding=k // 2)
             torch.testing.assert_close(c(x), ref)
-        g1 = torch.autograd.grad(c(x).sum(), c.weight)[0]
-        g2 = torch.autograd.grad(ref.sum(), c.weight)[0]
-        torch.testing.assert_close(g1, g2)
+            with torch.no_grad():
+                torch.testing.assert_close(c(x), ref)
+                torch.testing.assert_close(c(x), ref)  # from the cached matrix
+            g1 = torch.autograd.grad(c(x).sum(), c.weight)[0]
+            g2 = torch.autograd.grad(ref.sum(), c.weight)[0]
+            torch.testing.assert_close(g1, g2)
+    # the cached matrix follows the weights
+    with torch.no_grad():
+        c.weight.add_(1.0)
+        x = torch.randn(1, 16, 4)
+        torch.testing.assert_close(c(x), torch.nn.functional.conv1d(x, c.weight, c.bias))
+
+
+def test_short_resampling_equals_the_convolution():
+    torch.manual_seed(0)
+    down, up = Downsample1d(6), Upsample1d(6)
+    for L in (1, 2, 4):
+        x = torch.randn(2, 6, L)
+        with torch.no_grad():
+            for _ in range(2):  # built, then cached
+                torch.testing.assert_close(down(x), torch.nn.functional.conv1d(x, down.weight, down.bias, 2, 1))
+                torch.testing.assert_close(up(x), torch.nn.functional.conv_transpose1d(x, up.weight, up.bias, 2, 1))
+    with torch.no_grad():
+        up.weight.mul_(-2.0)
+        torch.testing.assert_close(up(x), torch.nn.functional.conv_transpose1d(x, up.weight, up.bias, 2, 1))
+    # and the gradients of training
+    x = torch.randn(3, 6, 2, requires_grad=True)
+    for layer, ref in ((down, lambda: torch.nn.functional.conv1d(x, down.weight, down.bias, 2, 1)),
+                       (up, lambda: torch.nn.functional.conv_transpose1d(x, up.weight, up.bias, 2, 1))):
+        for a, b in zip(torch.autograd.grad((layer(x) ** 2).sum(), (x, layer.weight, layer.bias)),
+                        torch.autograd.grad((ref() ** 2).sum(), (x, layer.weight, layer.bias))):
+            torch.testing.assert_close(a, b)
+
+
+def test_ddim_coefficients_step_as_diffusers_does():
+    opts = SpotOptions()
+    sched = inference_scheduler(opts)
+    steps = [int(t) for t in sched.timesteps]
+    coef = ddim_coefficients(sched, steps)
+    g = torch.Generator().manual_seed(0)
+    for i, t in enumerate(steps):
+        out = 1.5 * torch.randn(1, 4, 7, generator=g)  # partly outside the clip range
+        x = torch.randn(1, 4, 7, generator=g)
+        ours = coef[i, 0] * out.clamp(-1, 1) + coef[i, 1] * out + coef[i, 2] * x
+        torch.testing.assert_close(ours, sched.step(out, t, x).prev_sample)
 
 
 def test_unet_shapes_for_any_horizon():
     torch.manual_seed(0)
-    net = ConditionalUnet1D(7, 16, diffusion_step_embed_dim=32, down_dims=(32, 64, 96), kernel_size=5)
+    net = ConditionalUnet1D(7, 16, diffusion_step_embed_dim=32, down_dims=(32, 64, 96), kernel_size=5,
+                            blocks_per_level=2)
     for H in (1, 3, 4, 5, 8):
         x = torch.randn(2, H, 7)
         out = net(x, torch.tensor([3, 50]), torch.randn(2, 16))
