@@ -4,7 +4,7 @@ horizon: 4                  # predicted future keyframe poses; the first is exec
 n_obs_steps: 1
 encoder_dims: [64, 64]      # MLP pose encoder (ReLU)
 down_dims: [128, 256, 384]  # 1-D conditional U-Net (FiLM)
-blocks_per_level: 1         # residual blocks per U-Net level (and in the middle): SPOT 1, Diffusion Policy 2
+blocks_per_level: 2         # residual blocks per U-Net level (and in the middle): Diffusion Policy 2, SPOT 1 (stack 2/40 against 17/40)
 kernel_size: 5
 diffusion_step_embed_dim: 128
 num_train_timesteps: 100    # DDPM for training

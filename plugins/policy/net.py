@@ -25,7 +25,7 @@ class SpotNet(nn.Module):
     """Pose encoder (obs -> feature), denoiser (noisy actions | feature, step) and progress head."""
 
     def __init__(self, n_obs_steps: int = 1, encoder_dims=(64, 64), down_dims=(128, 256, 384),
-                 kernel_size: int = 5, diffusion_step_embed_dim: int = 128, blocks_per_level: int = 1):
+                 kernel_size: int = 5, diffusion_step_embed_dim: int = 128, blocks_per_level: int = 2):
         super().__init__()
         enc = [POSE_DIM * n_obs_steps, *encoder_dims]
         self.encoder = mlp(enc)

@@ -21,7 +21,7 @@ class SpotOptions:
     n_obs_steps: int = 1
     encoder_dims: tuple[int, ...] = (64, 64)       # MLP pose encoder (ReLU)
     down_dims: tuple[int, ...] = (128, 256, 384)   # 1-D conditional U-Net (FiLM)
-    blocks_per_level: int = 1           # residual blocks per U-Net level: SPOT 1, Diffusion Policy 2
+    blocks_per_level: int = 2           # residual blocks per U-Net level: Diffusion Policy 2, SPOT 1
     kernel_size: int = 5
     diffusion_step_embed_dim: int = 128
     # diffusion
@@ -51,8 +51,8 @@ class SpotOptions:
     progress_bar: bool = True
 
     def __post_init__(self):
-        for key in ("horizon", "n_obs_steps", "kernel_size", "blocks_per_level", "num_train_timesteps", "num_inference_steps",
-                    "batch_size", "train_steps"):
+        for key in ("horizon", "n_obs_steps", "kernel_size", "blocks_per_level", "num_train_timesteps",
+                    "num_inference_steps", "batch_size", "train_steps"):
             check(getattr(self, key) >= 1, key, f"must be >= 1, got {getattr(self, key)}")
         for key in ("warmup_steps", "num_threads", "train_threads", "seed"):
             check(getattr(self, key) >= 0, key, f"must be >= 0, got {getattr(self, key)}")

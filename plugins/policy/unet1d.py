@@ -168,7 +168,7 @@ class ConditionalUnet1D(nn.Module):
         down_dims: tuple[int, ...] = (128, 256, 384),
         kernel_size: int = 5,
         n_groups: int = 8,
-        blocks_per_level: int = 1,
+        blocks_per_level: int = 2,
     ):
         super().__init__()
         d = diffusion_step_embed_dim

@@ -175,12 +175,13 @@ def test_ddim_coefficients_step_as_diffusers_does():
 
 def test_unet_shapes_for_any_horizon():
     torch.manual_seed(0)
-    net = ConditionalUnet1D(7, 16, diffusion_step_embed_dim=32, down_dims=(32, 64, 96), kernel_size=5,
-                            blocks_per_level=2)
-    for H in (1, 3, 4, 5, 8):
-        x = torch.randn(2, H, 7)
-        out = net(x, torch.tensor([3, 50]), torch.randn(2, 16))
-        assert out.shape == (2, H, 7)
+    for blocks in (1, 2):  # SPOT's layout and Diffusion Policy's
+        net = ConditionalUnet1D(7, 16, diffusion_step_embed_dim=32, down_dims=(32, 64, 96), kernel_size=5,
+                                blocks_per_level=blocks)
+        for H in (1, 3, 4, 5, 8):
+            x = torch.randn(2, H, 7)
+            out = net(x, torch.tensor([3, 50]), torch.randn(2, 16))
+            assert out.shape == (2, H, 7)
     # FiLM parameters batched over steps give the same result as one step at a time
     x, g = torch.randn(1, 4, 7), torch.randn(1, 16)
     films = net.condition(torch.tensor([90, 10]), g.expand(2, -1))
