@@ -2,11 +2,13 @@
 
     approach and grasp : grasp proposals on the object's mesh, filtered by the sphere check at the
                          planned 95%-progress pose and the 4 before it; pre-grasp, straight approach, close
+                         (``plugins/sim/grasping.py``)
     object manipulation: the held object's pose relative to the target's first pose, predict 4 poses,
-                         execute the first (its SE(3) change mapped onto the end effector, IK), re-observe;
-                         until the predicted progress exceeds ``progress_done``. Held, the object's pose
-                         is the hand's times the grasp, re-measured when the camera sees it has moved
-                         in the fingers (``Held``)
+                         execute the first (its SE(3) change mapped onto the end effector, IK; out of
+                         reach, a later one), re-observe; until the predicted progress exceeds
+                         ``progress_done``. Held, the object's pose is the hand's times the grasp,
+                         re-measured when the camera sees it has moved in the fingers
+                         (``plugins/sim/holding.py``)
     retract and reset  : release (or return the object), back off along the approach, go home, settle;
                          then the task's physical success predicate on the simulator state
 
@@ -25,11 +27,13 @@ import mujoco
 import numpy as np
 
 from plugins.robot import motion
-from plugins.sim.planning import PREGRASP, choose_grasp, plan_open_loop, still_predicted
+from plugins.sim.grasping import approach_and_grasp
+from plugins.sim.holding import Held
+from plugins.sim.planning import PREGRASP, still_predicted
 from plugins.sim.recorder import Recorder
 from plugins.sim.observe import TrackLost, TruthObserver
 from plugins.sim.success import success
-from registry import se3, symmetry
+from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
 from registry.options import check
@@ -48,6 +52,7 @@ class Limits:
     observe: str = "camera"  # camera: the segmenter and an online tracker on the camera; sim: the simulator's poses
     reanchor_after: int = 3  # held: the grasp is measured again once seen elsewhere this many steps in a row (0: never)
     grasp_attempts: int = 3  # fingers closed on nothing: back off and grasp again, this many tries in all
+    pass_over: int = 3  # out of reach, the hand may go to a later pose of the horizon, this many passed over
 
     def __post_init__(self):
         check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
@@ -56,6 +61,7 @@ class Limits:
         check(self.speed > 0.0, "speed", f"must be > 0, got {self.speed}")
         check(self.observe in ("camera", "sim"), "observe", f"must be 'camera' or 'sim', got '{self.observe}'")
         check(self.reanchor_after >= 0, "reanchor_after", f"must be >= 0, got {self.reanchor_after}")
+        check(self.pass_over >= 0, "pass_over", f"must be >= 0, got {self.pass_over}")
         check(self.grasp_attempts >= 1, "grasp_attempts", f"must be >= 1, got {self.grasp_attempts}")
 
 
@@ -77,162 +83,16 @@ def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next
     return False
 
 
-def agrees(expected: np.ndarray, T: np.ndarray, surface: np.ndarray | None, tol: float = 0.02) -> bool:
-    """The object seen at ``T`` is where the hand says it is (``expected``). Judged on its surface: its
-    centre and its ADD-S, so a tracker's flip between turns of a near-round object that look alike is
-    not a disagreement; without a surface, on the position and a turn of under 45 deg."""
-    if surface is not None:
-        centre = surface.mean(axis=0)
-        shift = np.linalg.norm(se3.apply(expected, centre[None]) - se3.apply(T, centre[None]))
-        return shift < tol and symmetry.surface_distance(expected, T, surface) < tol
-    dt, dr = se3.distance(T, expected)
-    return dt < tol and np.degrees(dr) < 45.0
-
-
-@dataclass
-class Held:
-    """The grasped object in the hand. The grasp measured when the fingers closed (``T_ee_obj``) and
-    the arm's forward kinematics say where the object should be; the camera's pose is taken where it
-    agrees with that (it sees a shift within the tolerance), the hand's where it does not, so a
-    tracker that drifts while the fingers and the scene occlude the object neither steers the policy
-    nor ends the episode. Seen elsewhere on ``reanchor_after`` observations in a row, the object has
-    turned or shifted in the fingers, and the grasp is measured again from the seen pose (0: never).
-    It has slipped out when the fingers close past it or lose contact with it (what the gripper itself
-    senses)."""
-
-    T_ee_obj: np.ndarray
-    width: float  # the grasp's planned opening (m)
-    body: int
-    reanchor_after: int
-    off: int = 0  # observations in a row that disagree with the hand
-    reanchored: int = 0
-    unseen: int = 0  # observations the tracker lost
-    disagreed: int = 0
-    attempts: int = 1  # grasps tried until this one held
-
-    def dropped(self, handle: RobotHandle) -> bool:
-        return handle.gripper_opening() < 0.3 * self.width or not handle.touching(self.body)
-
-    def pose(self, handle: RobotHandle, seen: TruthObserver, tol: float = 0.02) -> np.ndarray:
-        """Where the held object is now (world)."""
-        expected = handle.ee_pose() @ self.T_ee_obj
-        try:
-            T = seen.pose("grasp", guess=expected)
-        except TrackLost:  # the hand still has it
-            self.unseen += 1
-            return expected
-        if agrees(expected, T, getattr(seen, "surface", None), tol):
-            self.off = 0
-            return T
-        self.off, self.disagreed = self.off + 1, self.disagreed + 1
-        if self.reanchor_after and self.off >= self.reanchor_after:
-            self.T_ee_obj = se3.inv(handle.ee_pose()) @ T
-            self.off, self.reanchored = 0, self.reanchored + 1
-            return T
-        return expected
-
-    def stats(self) -> dict[str, float]:
-        return {"reanchored": float(self.reanchored), "unseen_steps": float(self.unseen),
-                "disagreed_steps": float(self.disagreed), "grasp_attempts": float(self.attempts)}
-
-
-def on_table(T_world_obj: np.ndarray, mesh: Mesh, table_z: float = 0.0) -> np.ndarray:
-    """The pose moved vertically so that the mesh's lowest point is on the table."""
-    low = se3.apply(T_world_obj, np.asarray(mesh.vertices, dtype=float))[:, 2].min()
-    out = np.array(T_world_obj, dtype=float, copy=True)
-    out[2, 3] += table_z - low
-    return out
-
-
-def approach_and_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
-                       meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits, policy_seed: int):
-    """Grasp the object; ``(Held, None)`` when held, else ``(None, failed Episode)``. Fingers that close
-    on nothing (what the gripper senses) open, the hand backs off along its approach, and the object is
-    seen and grasped again, up to ``lim.grasp_attempts`` times, never the same way twice (a pinch of a
-    mug's wall or handle misses by the centimetre the tracker is off; the next grasp may not)."""
-    missed: list[np.ndarray] = []  # T_obj_ee of the grasps that closed on nothing
-    T_world_obj = None
-    for attempt in range(1, lim.grasp_attempts + 1):
-        held, failed, g, T_world_obj = attempt_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim,
-                                                     policy_seed, missed, T_world_obj)
-        if held is not None or failed.cause != "grasp_failed" or g is None or attempt == lim.grasp_attempts:
-            break
-        missed.append(g.T_obj_ee)
-        log.info("grasp %d closed on nothing: backing off for another", attempt)
-        back_off(rec, handle)
-    if held is not None:
-        held.attempts = attempt
-    else:
-        failed.final_error["grasp_attempts"] = float(attempt)
-    return held, failed
-
-
-def back_off(rec: Recorder, handle: RobotHandle) -> None:
-    """Open the fingers and withdraw the hand along its approach to the pre-grasp distance."""
-    rec.phase = "approach"
-    motion.actuate_gripper(rec.step, handle, close=False, duration=0.4)
-    T = handle.ee_pose()
-    motion.move_ee_linear(rec.step, handle, T, T @ se3.trans(z=-PREGRASP), duration=0.8, n_waypoints=4,
-                          settle_timeout=0.3)
-
-
-def unlike(grasps, missed: list[np.ndarray], pos_m: float = 0.015, axis_deg: float = 45.0):
-    """The grasps not within ``pos_m`` and ``axis_deg`` (approach axis) of one that missed."""
-    def near(g, T):
-        return (np.linalg.norm(g.T_obj_ee[:3, 3] - T[:3, 3]) < pos_m
-                and g.T_obj_ee[:3, 2] @ T[:3, 2] > np.cos(np.radians(axis_deg)))
-    return [g for g in grasps if not any(near(g, T) for T in missed)]
-
-
-def attempt_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPlugin,
-                  meshes: dict[str, Mesh], prompts: Prompts, rec: Recorder, lim: Limits, policy_seed: int,
-                  missed: list[np.ndarray], T_world_last: np.ndarray | None):
-    """One approach and grasp: ``(Held, None, grasp, pose)`` when held, ``(None, Episode, grasp, pose)``
-    when the fingers closed on nothing, ``(None, Episode, None, pose)`` for any other failure."""
-    T_world_target = seen.pose("target")  # observed once: the target stays still
-    # at rest, the object stands on the table: a tracker's error in height would sink a flat object's
-    # low pinches into the table (or float them), so the seen pose is set down on it
-    try:
-        T_world_obj = on_table(seen.pose("grasp"), meshes[prompts.grasp])
-    except TrackLost:
-        if T_world_last is None:  # nothing seen before: the episode cannot start
-            raise
-        T_world_obj = T_world_last  # the hand backing off still hides it: where it was seen
-    rel0 = se3.inv(T_world_target) @ T_world_obj
-    plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
-    policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the plan's first
-    final_world = np.stack([T_world_target @ T for T in plan[-5:]])
-    grasps = unlike(grasp.propose(meshes[prompts.grasp], T_world_obj, meshes[prompts.target], T_world_target,
-                                  final_world, handle.gripper), missed)
-    if not grasps:
-        return None, Episode(False, "grasp_failed", 0, {"grasps": 0.0}), None, T_world_obj
-    path_world = np.stack([T_world_target @ T for T in plan])
-    grasp_body = world.body_id("grasp")
-    chosen = choose_grasp(handle, grasps, T_world_obj, path_world,
-                          avoid=lambda q: handle.arm_collides(q, [grasp_body]))
-    if chosen is None:
-        return None, Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))}), None, T_world_obj
-    g, q_pre, _ = chosen
-    rec.phase = "approach"
-    motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
-    try:
-        T_world_obj = on_table(seen.pose("grasp", guess=T_world_obj), meshes[prompts.grasp])
-    except TrackLost:  # the hand above it hides it: it has not moved since it was seen
-        pass
-    T_grasp = T_world_obj @ g.T_obj_ee
-    if not motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_grasp, duration=1.0, n_waypoints=8,
-                                 settle_timeout=0.5):
-        return None, Episode(False, "ik_unreachable", 0), None, T_world_obj
-    rec.phase = "grasp"
-    motion.actuate_gripper(rec.step, handle, close=True, duration=0.6)
-    if handle.gripper_opening() < 0.3 * g.width or not handle.touching(grasp_body):
-        return None, Episode(False, "grasp_failed", 0, {"opening": handle.gripper_opening()}), g, T_world_obj
-    planned = handle.ee_pose() @ se3.inv(g.T_obj_ee)  # where the fingers closed on it
-    try:
-        T_world_obj = seen.pose("grasp", guess=planned)
-    except TrackLost:  # the fingers hide it: it is where they closed
-        T_world_obj = planned
-    return Held(se3.inv(handle.ee_pose()) @ T_world_obj, g.width, grasp_body, lim.reanchor_after), None, g, T_world_obj
+def step_to_predicted(rec: Recorder, handle: RobotHandle, T_world_target: np.ndarray, T_world_obj: np.ndarray,
+                      pred: np.ndarray, lim: Limits) -> bool:
+    """Carry the object towards the first predicted pose, or, out of reach, a later one of the horizon (up
+    to ``lim.pass_over`` passed over: a plan that arcs past the arm's reach comes back into it)."""
+    T_ee = handle.ee_pose()
+    for T_rel in pred[:lim.pass_over + 1]:
+        T_ee_next = T_world_target @ T_rel @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
+        if step_towards(rec, handle, T_ee, T_ee_next, lim.speed):
+            return True
+    return False
 
 
 def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, held: Held, rec: Recorder,
@@ -248,10 +108,7 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, h
         rec.progress = progress
         if progress > lim.progress_done and still_predicted(rel, pred):
             return steps, None
-        T_world_obj_next = T_world_target @ pred[0]
-        T_ee = handle.ee_pose()
-        T_ee_next = T_world_obj_next @ se3.inv(T_world_obj) @ T_ee  # the object's SE(3) change, on the hand
-        if not step_towards(rec, handle, T_ee, T_ee_next, lim.speed):
+        if not step_to_predicted(rec, handle, T_world_target, T_world_obj, pred, lim):
             return steps, Episode(False, "ik_unreachable", steps, {"progress": progress})
         if held.dropped(handle):
             return steps, Episode(False, "slip", steps, {"progress": progress})

@@ -30,22 +30,36 @@ def plan_open_loop(policy: PolicyRunner, rel0: np.ndarray, done: float, max_step
     return poses
 
 
-def reachable_along(handle: RobotHandle, q0: np.ndarray, poses, max_jump: float = 1.0, step_m: float = 0.03,
-                    step_rad: float = 0.25) -> np.ndarray | None:
+def reachable_along(handle: RobotHandle, q0: np.ndarray, poses, pass_over: int = 0, max_jump: float = 1.0,
+                    step_m: float = 0.03, step_rad: float = 0.25) -> tuple[np.ndarray, int] | None:
     """IK chained through end-effector ``poses`` from ``q0`` (long steps subdivided, as the hand moves
-    along them); the last solution, or None when a pose is out of reach or needs a jump to another IK
-    branch (a flip of the wrist mid-task)."""
-    q = q0
-    T_prev = handle.fk(q0)
-    for T in poses:
-        dt, dr = se3.distance(T_prev, T)
-        n = int(np.ceil(max(dt / step_m, dr / step_rad, 1.0)))
-        for Tk in (se3.interpolate(T_prev, T, (k + 1) / n) for k in range(n)):
-            q_next = handle.ik(Tk, q)
-            if q_next is None or np.abs(q_next - q).max() > max_jump:
+    along them): ``(last solution, poses passed over)``, or None when a pose is out of reach or needs a
+    jump to another IK branch (a flip of the wrist mid-task). Up to ``pass_over`` poses in a row may be
+    passed over, the hand going straight to the next one, as the closed loop steps to a later predicted
+    pose when the next is out of reach; the last pose never is."""
+    q, T_prev, run, passed = q0, handle.fk(q0), 0, 0
+    for j, T in enumerate(poses):
+        q_next = chain_ik(handle, q, T_prev, T, max_jump, step_m, step_rad)
+        if q_next is None:
+            if run == pass_over or j == len(poses) - 1:
                 return None
-            q = q_next
-        T_prev = T
+            run, passed = run + 1, passed + 1
+            continue
+        q, T_prev, run = q_next, T, 0
+    return q, passed
+
+
+def chain_ik(handle: RobotHandle, q: np.ndarray, T_from: np.ndarray, T_to: np.ndarray, max_jump: float,
+             step_m: float, step_rad: float) -> np.ndarray | None:
+    """IK along the straight line from ``T_from`` (reached at ``q``) to ``T_to``, each solution seeded by
+    the one before; None on a miss or a jump of any joint over ``max_jump``."""
+    dt, dr = se3.distance(T_from, T_to)
+    n = int(np.ceil(max(dt / step_m, dr / step_rad, 1.0)))
+    for Tk in (se3.interpolate(T_from, T_to, (k + 1) / n) for k in range(n)):
+        q_next = handle.ik(Tk, q)
+        if q_next is None or np.abs(q_next - q).max() > max_jump:
+            return None
+        q = q_next
     return q
 
 
@@ -63,7 +77,8 @@ def grasp_branches(handle: RobotHandle, T_ee: np.ndarray, extra_seeds: int) -> l
 
 
 def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, max_tries: int = 64,
-                 near_home: float = 1.6, branch_tries: int = 64, extra_seeds: int = 10, score_tie: float = 0.1):
+                 near_home: float = 1.6, branch_tries: int = 64, extra_seeds: int = 10, score_tie: float = 0.1,
+                 pass_over: int = 0):
     """The best-scored grasp whose pre-grasp, grasp and final end-effector poses the arm reaches and can
     follow the path between without touching anything at them (``avoid(q)``), preferring a configuration
     near home (a far IK branch means a long swing of the whole arm): among the carriable grasps scored
@@ -73,8 +88,11 @@ def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, ma
     list to a 1.4 cm pinch of the wall, which a centimetre of tracking error misses (9 of 20 episodes).
     The best ``branch_tries`` grasps are also tried on ``extra_seeds`` other IK branches: the branch IK
     finds from home can sit at a joint limit, from where the arm cannot follow the path.
+    Only when no grasp carries the object along the whole path, the one that does passing over the
+    fewest poses (up to ``pass_over`` in a row; best-scored first): stack's plan on the ur5 arcs the
+    bowl out past the arm's reach for a pose or two, which the closed loop can step over.
     Returns ``(grasp, q_pregrasp, q_grasp)`` or None."""
-    fallback, top = None, None
+    fallback, top, detour = None, None, None
     for i, g in enumerate(grasps[:max_tries]):
         if top is not None and g.score < top - score_tie:
             break
@@ -83,8 +101,13 @@ def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, ma
             q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
             if q_pre is None:
                 continue
-            q_final = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path_world])
-            if q_final is None or any(avoid(q) for q in (q_pre, q_grasp, q_final)):
+            carried = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path_world],
+                                      pass_over if top is None else 0)
+            if carried is None or any(avoid(q) for q in (q_pre, q_grasp, carried[0])):
+                continue
+            if carried[1]:
+                if detour is None or carried[1] < detour[0]:
+                    detour = (carried[1], (g, q_pre, q_grasp))
                 continue
             top = g.score if top is None else top
             reach = float(np.abs(q_pre - handle.home_q).max())
@@ -92,4 +115,6 @@ def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, ma
                 return g, q_pre, q_grasp
             if fallback is None or reach < fallback[0]:
                 fallback = (reach, (g, q_pre, q_grasp))
-    return fallback[1] if fallback else None
+    if fallback:
+        return fallback[1]
+    return detour[1] if detour else None

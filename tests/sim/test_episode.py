@@ -134,8 +134,8 @@ def test_reachable_along_subdivides_and_rejects_jumps():
     q0 = h.ik(se3.trans(0.0, 0.0, 0.5))
     path = [se3.trans(0.3, 0.0, 0.5), se3.trans(0.6, 0.0, 0.5) @ se3.rot("z", 1.0)]
     h.ik_calls = 0
-    q = reachable_along(h, q0, path)
-    assert q is not None and np.allclose(h.fk(q), path[-1])
+    q, passed = reachable_along(h, q0, path)
+    assert passed == 0 and np.allclose(h.fk(q), path[-1])
     assert h.ik_calls >= int(0.6 / 0.03)  # long steps subdivided (3 cm / 0.25 rad)
     # past x = 0.45 IK lands on another branch (a jump of 3 rad): rejected, unless the jump is allowed
     flip = ToyHandle(reach=2.0, flip_x=0.45, flip=3.0)
@@ -145,7 +145,47 @@ def test_reachable_along_subdivides_and_rejects_jumps():
     # a pose out of reach along the way
     assert reachable_along(ToyHandle(reach=0.55), q0, path) is None
     # no poses: the start itself
-    assert np.array_equal(reachable_along(h, q0, []), q0)
+    q, passed = reachable_along(h, q0, [])
+    assert np.array_equal(q, q0) and passed == 0
+
+
+# an arc that bulges out past x = 0.6 for two poses and comes back, as stack's plan does on the ur5
+ARC = [se3.trans(x, 0.0, 0.5) for x in (0.3, 0.5, 0.65, 0.7, 0.5, 0.3)]
+
+
+def bulge(T):
+    return T[0, 3] > 0.6
+
+
+def test_reachable_along_passes_over_poses_out_of_reach_but_never_the_last():
+    h = ToyHandle(reach=2.0, unreachable=bulge)
+    q0 = h.ik(se3.trans(0.1, 0.0, 0.5))
+    assert reachable_along(h, q0, ARC) is None
+    assert reachable_along(h, q0, ARC, pass_over=1) is None  # two in a row are out of reach
+    q, passed = reachable_along(h, q0, ARC, pass_over=2)
+    assert passed == 2 and np.allclose(h.fk(q), ARC[-1])
+    # the straight line that passes over them must be reachable too
+    wide = ToyHandle(reach=2.0, unreachable=lambda T: T[0, 3] > 0.45)
+    assert reachable_along(wide, q0, ARC, pass_over=2) is None
+    # the last pose is where the task ends: never passed over
+    assert reachable_along(h, q0, ARC[:4], pass_over=3) is None
+
+
+def test_choose_grasp_passes_over_poses_only_when_no_grasp_carries_the_whole_path():
+    grasps = [grasp_at(0.0, 2.0), grasp_at(-0.2, 1.0)]
+    path = np.stack([OBJ] + [T @ se3.inv(se3.trans(0.0, 0.0, 0.5)) @ OBJ for T in ARC])
+    # the hand of grasp 0 rides the arc into the bulge; grasp 1's, 20 cm behind it, stays inside
+    h = ToyHandle(reach=2.0, unreachable=lambda T: T[0, 3] > 0.9)
+    assert choose_grasp(h, grasps, OBJ, path, never)[0] is grasps[1]
+    assert choose_grasp(h, grasps, OBJ, path, never, pass_over=2)[0] is grasps[1]  # the whole path first
+    # both bulge out (grasp 0 for four poses in a row, grasp 1 for one): without passing over, none; with
+    # it, the one that passes over fewer, and a grasp that would pass over more than allowed is not taken
+    h_all = ToyHandle(reach=2.0, unreachable=lambda T: T[0, 3] > 0.75)
+    assert choose_grasp(h_all, grasps, OBJ, path, never) is None
+    assert choose_grasp(h_all, grasps, OBJ, path, never, pass_over=4)[0] is grasps[1]
+    assert choose_grasp(h_all, grasps, OBJ, path, never, pass_over=1)[0] is grasps[1]
+    assert choose_grasp(h_all, grasps[:1], OBJ, path, never, pass_over=3) is None
+    assert choose_grasp(h_all, grasps[:1], OBJ, path, never, pass_over=4)[0] is grasps[0]
 
 
 @pytest.mark.parametrize("dx,deg,expected", [(0.0, 0.0, True), (0.009, 0.0, True), (0.011, 0.0, False),
@@ -276,3 +316,31 @@ def test_closed_loop_starts_from_a_reset_policy(place, grasp, monkeypatch):
     before = pol.events[:pol.events.index("loop")]
     assert "predict" in before  # the plan asked the policy
     assert before[-1] == "reset", before  # ... and the loop starts as after a reset
+
+
+def test_the_closed_loop_steps_to_a_later_predicted_pose_when_the_next_is_out_of_reach(place):
+    """The first two predicted poses 30 m away (not even a quarter step reaches), the third 3 cm along x:
+    with ``pass_over`` 2 the hand goes to the third (the object's change, carried on the hand); with less, it does not move at all."""
+    from plugins.sim.episode import Limits, step_to_predicted
+    from plugins.sim.recorder import Recorder
+    from plugins.sim.world import SimWorld
+    from tests.robot.gantry import GantryRobot
+
+    task, _, _ = place
+    robot = GantryRobot()
+    world = SimWorld(task, robot=robot)
+    handle = robot.bind(world.model, world.data)
+    handle.reset()
+    world.settle(0.2)
+    T_obj = handle.ee_pose() @ se3.trans(z=0.05)  # the object held 5 cm ahead of the fingers
+    far = se3.trans(30.0, 30.0, 0.0) @ T_obj
+    pred = np.stack([far, far, se3.trans(0.03) @ T_obj, se3.trans(0.06) @ T_obj])
+    rec = Recorder(world, record=False)
+    start = handle.ee_pose()
+    for n in (0, 1):
+        assert not step_to_predicted(rec, handle, np.eye(4), T_obj, pred, Limits(pass_over=n))
+        assert np.linalg.norm(handle.ee_pose()[:3, 3] - start[:3, 3]) < 2e-3
+    assert step_to_predicted(rec, handle, np.eye(4), T_obj, pred, Limits(pass_over=2))
+    moved = handle.ee_pose()[:3, 3] - start[:3, 3]
+    assert np.allclose(moved, [0.03, 0.0, 0.0], atol=5e-3)
+    world.close()

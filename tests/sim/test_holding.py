@@ -3,7 +3,7 @@ does not disagree with the hand; the object a centimetre and more off the hand d
 import numpy as np
 
 from plugins.sim import objects
-from plugins.sim.episode import agrees
+from plugins.sim.holding import agrees
 from plugins.sim.observe import surface_points
 from registry import se3
 from registry.artifacts import Mesh
@@ -57,7 +57,7 @@ class Seen:
 
 
 def test_held_object_follows_the_hand_through_a_tracker_glitch_and_a_lost_track_then_the_seen_shift():
-    from plugins.sim.episode import Held
+    from plugins.sim.holding import Held
 
     hand, T_ee_obj = Hand(), se3.trans(z=0.1)
     held = Held(T_ee_obj, width=0.05, body=0, reanchor_after=3)
