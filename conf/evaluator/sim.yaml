@@ -1,7 +1,7 @@
 # evaluator=sim: the policy closed loop in the embedded MuJoCo world, judged by the task's predicate
 name: sim
 max_steps: 40          # policy steps before an episode times out
-progress_done: 0.95    # the move phase ends once the predicted progress exceeds this
+progress_done: 0.9     # the move phase ends once the predicted progress exceeds this and the next predicted pose is within 1 cm / 3 deg of the current one (stack's progress settles at 0.94 in the bowl)
 settle_seconds: 1.0    # after the retract, before the success predicate
 speed: 0.12            # m/s of the end effector while following the policy
 observe: camera        # camera: the configured segmenter and an online tracker (tracker=icp) on the rendered camera; sim: the simulator's poses (oracle=observe)

@@ -1,7 +1,7 @@
 """One evaluation episode in the MuJoCo world, the seed's three stages on any robot (Section 3.5):
 
     approach and grasp : grasp proposals on the object's mesh, filtered by the sphere check at the
-                         planned 95%-progress pose and the 4 before it; pre-grasp, straight approach, close
+                         open-loop plan's last pose and the 4 before it; pre-grasp, straight approach, close
                          (``plugins/sim/grasping.py``)
     object manipulation: the held object's pose relative to the target's first pose, predict 4 poses,
                          execute the first (its SE(3) change mapped onto the end effector, IK; out of
@@ -46,7 +46,7 @@ class Limits:
     """How an episode runs (the options of ``evaluator=sim``)."""
 
     max_steps: int = 40  # policy steps before an episode times out
-    progress_done: float = 0.95  # the move phase ends once the predicted progress exceeds this
+    progress_done: float = 0.9  # the move phase ends once the predicted progress exceeds this (and the policy holds still)
     settle_seconds: float = 1.0  # after the retract, before the success predicate
     speed: float = 0.12  # m/s of the end effector while following the policy
     observe: str = "camera"  # camera: the segmenter and an online tracker on the camera; sim: the simulator's poses

@@ -247,7 +247,7 @@ def test_cause_ik_unreachable_when_sent_out_of_reach(place, grasp):
 
 def test_cause_timeout_when_never_done(place, grasp):
     task, meshes, prompts = place
-    still = ConstantPolicy(lambda rel: rel, 0.5)  # holds the object where it is, never past 0.95
+    still = ConstantPolicy(lambda rel: rel, 0.5)  # holds the object where it is, never past 0.9
     ep = run(task, meshes, prompts, still, grasp, max_steps=3)
     assert (ep.success, ep.cause, ep.steps) == (False, "timeout", 3)
     assert ep.final_error["progress"] == pytest.approx(0.5)
