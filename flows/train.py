@@ -170,7 +170,8 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
 
     tick = clock or (lambda event: None)
 
-    pipeline = Pipeline(dag, store, settings, params(cfg, task),
+    inputs = params(cfg, task)
+    pipeline = Pipeline(dag, store, settings, inputs,
                         n_scenes=lambda refs: len(refs["capture"].load().scenes),
                         measure=lambda node: registry.metric(node.name), log=nodes, ship=runner.ship,
                         on_scenes=lambda: tick("scenes")).prepare()
@@ -192,7 +193,8 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
         with runner.session():
             refs = flow(name=f"marionette-{cfg.task.name}", log_prints=False,
                         task_runner=runner.task_runner(int(cfg.workers)))(dag_flow)()
-    return {"refs": refs, "nodes": nodes, "seconds": time.perf_counter() - t0, "task": task}
+    return {"refs": refs, "nodes": nodes, "seconds": time.perf_counter() - t0, "task": task,
+            "settings": settings, "params": inputs}
 
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")

@@ -160,3 +160,28 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
         a, b = (torch.load(f, map_location="cpu", weights_only=True)["state_dict"]
                 for f in (pt, first / "trained" / pt.name))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), "checkpoint weights differ"
+
+
+def test_an_episode_replayed_from_the_cache_is_the_run_s_episode(workdir):
+    """``flows.episodes`` replays episode 0 of the cached TINY run: the same outcome as the run's
+    evaluation, a video of it, and nothing of the DAG computed again."""
+    root, env = workdir
+    run = _train(root, TINY, env)
+    assert run.returncode == 0, run.stderr[-4000:]
+    won = int(re.search(r"success rate \(place, panda\): [0-9.]+ \((\d)/1\)", run.stdout).group(1))
+    before = sorted((root / ".marionette" / "artifacts").rglob("*.joblib"))
+    out = subprocess.run([sys.executable, "-m", "flows.episodes", *TINY, "--only", "0", "--videos", "replays"],
+                         cwd=root, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-4000:]
+    line = re.search(r"^episode 0: (success|failure: \w+) after \d+ steps.*video (\S+\.mp4)$", out.stdout, re.M)
+    assert line, out.stdout[-3000:]
+    assert (line.group(1) == "success") == bool(won), (line.group(1), run.stdout[-2000:])
+    assert (root / line.group(2)).stat().st_size > 1000
+    assert sorted((root / ".marionette" / "artifacts").rglob("*.joblib")) == before
+
+
+def test_episodes_rejects_an_index_past_the_run_s_episodes(workdir):
+    root, env = workdir
+    out = subprocess.run([sys.executable, "-m", "flows.episodes", *TINY, "--only", "3"],
+                         cwd=root, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "eval.episodes=1" in out.stderr and "Traceback" not in out.stderr, out.stderr

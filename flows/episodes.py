@@ -1,0 +1,85 @@
+"""``python -m flows.episodes task=pour robot=panda --only 1,2,7 [--videos DIR] [overrides...]``: replay
+chosen evaluation episodes of a run, one video each, to look at why they failed.
+
+The run's config is composed as ``flows.train`` composes it (the same overrides), and its DAG is run up to
+the trained policy (from the cache when it is stored: an earlier ``flows.train`` with the same config
+computed it). Episode ``i`` here is episode ``i`` of that run's evaluation: the same held-out scene and
+policy seed. Evaluator options may be overridden (``evaluator.pass_over=0``) to see what an option does
+to an episode; nothing is written to the cache or to MLflow.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from flows.checks import RUN_ERRORS
+from flows.export import compose
+from registry.options import InputError
+
+
+class EpisodesError(InputError):
+    """A bad command line: one line, exit code 2."""
+
+
+def parse(argv: list[str]) -> tuple[list[int], Path, list[str]]:
+    ap = argparse.ArgumentParser(prog="python -m flows.episodes", description=__doc__.splitlines()[0])
+    ap.add_argument("--only", required=True, help="episode indices, comma-separated (as the run numbers them)")
+    ap.add_argument("--videos", default="episodes", help="folder for one mp4 per episode (default: episodes)")
+    a, overrides = ap.parse_known_args(argv)
+    try:
+        only = sorted({int(s) for s in a.only.split(",") if s.strip()})
+    except ValueError:
+        raise EpisodesError(f"episodes: --only: comma-separated episode indices, got '{a.only}'") from None
+    if not only:
+        raise EpisodesError("episodes: --only: no episode index given")
+    return only, Path(a.videos), overrides
+
+
+def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
+    from flows.report import write_video
+    from flows.train import DAG, run
+
+    only, videos, overrides = parse(argv)
+    cfg = compose(overrides)
+    episodes = int(cfg.eval.episodes)
+    if only[-1] >= episodes:
+        raise EpisodesError(f"episodes: --only: the run has eval.episodes={episodes}, got episode {only[-1]}")
+    out = run(cfg, dag=[n for n in DAG if n.name != "evaluate"])
+    refs, settings = out["refs"], out["settings"]
+    evaluate = next(n for n in DAG if n.name == "evaluate")
+    plugins = {k: settings.plugin(k) for k in (evaluate.kind, *evaluate.uses)}
+    params = out["params"](0)
+    runner = plugins["policy"].load(refs["trained"].load()["path"])
+    videos.mkdir(parents=True, exist_ok=True)
+    results = []
+    for i in only:
+        res = plugins["evaluator"].evaluate(
+            params["eval_task"], plugins["robot"], runner, plugins["grasp"], refs["mesh"].load(),
+            refs["prompter"].load(), episodes=episodes, seed=int(cfg.eval.seed), record_video=True, only=[i],
+            segmenter=plugins["segmenter"], tracker=plugins["tracker"])
+        path = None
+        if res.video is not None:
+            path = write_video(res.video, videos / f"{cfg.task.name}_{res.robot}_episode{i:03d}.mp4")
+        results.append((i, res.episodes[0], path))
+    return results
+
+
+def describe(i: int, ep, path: Path | None) -> str:
+    errors = ", ".join(f"{k} {v:.3g}" for k, v in sorted(ep.final_error.items()))
+    outcome = "success" if ep.success else f"failure: {ep.cause}"
+    return f"episode {i}: {outcome} after {ep.steps} steps ({errors}){f'; video {path}' if path else ''}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    try:
+        results = replay(sys.argv[1:] if argv is None else argv)
+    except RUN_ERRORS as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+    for r in results:
+        print(describe(*r))
+
+
+if __name__ == "__main__":
+    main()
