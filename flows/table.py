@@ -56,7 +56,8 @@ def sweep(tasks: list[str], robots: list[str], episodes: int, extra: list[str]) 
     cmd = [sys.executable, "-m", "flows.train", "-m", f"task={','.join(tasks)}", f"robot={','.join(robots)}",
            f"eval.episodes={episodes}", *extra]
     print("running:", " ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True)
+    if subprocess.run(cmd).returncode:  # a job that stops (no demo kept) is a cell without a run, not the end
+        print("the sweep had failed jobs (listed above); tabulating the runs that finished", file=sys.stderr)
 
 
 def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[str]) -> dict:
