@@ -38,7 +38,7 @@ def parse(argv: list[str]) -> tuple[list[int], Path, list[str]]:
 
 def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
     from flows.report import write_video
-    from flows.train import DAG, run
+    from flows.train import DAG, evaluate_policy, run
 
     only, videos, overrides = parse(argv)
     cfg = compose(overrides)
@@ -46,18 +46,14 @@ def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
     if only[-1] >= episodes:
         raise EpisodesError(f"episodes: --only: the run has eval.episodes={episodes}, got episode {only[-1]}")
     out = run(cfg, dag=[n for n in DAG if n.name != "evaluate"])
-    refs, settings = out["refs"], out["settings"]
+    refs, settings, params = out["refs"], out["settings"], out["params"](0)
     evaluate = next(n for n in DAG if n.name == "evaluate")
-    plugins = {k: settings.plugin(k) for k in (evaluate.kind, *evaluate.uses)}
-    params = out["params"](0)
-    runner = plugins["policy"].load(refs["trained"].load()["path"])
+    plugins = [settings.plugin(k) for k in (evaluate.kind, *evaluate.uses)]
     videos.mkdir(parents=True, exist_ok=True)
     results = []
-    for i in only:
-        res = plugins["evaluator"].evaluate(
-            params["eval_task"], plugins["robot"], runner, plugins["grasp"], refs["mesh"].load(),
-            refs["prompter"].load(), episodes=episodes, seed=int(cfg.eval.seed), record_video=True, only=[i],
-            segmenter=plugins["segmenter"], tracker=plugins["tracker"])
+    for i in only:  # the evaluate node's own call, on one episode
+        res = evaluate_policy(*plugins, refs["trained"].load(), refs["mesh"].load(), refs["prompter"].load(),
+                              params["eval_task"], {**params["eval"], "record_video": True, "only": [i]})
         path = None
         if res.video is not None:
             path = write_video(res.video, videos / f"{cfg.task.name}_{res.robot}_episode{i:03d}.mp4")
