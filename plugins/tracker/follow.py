@@ -10,7 +10,11 @@ sampled on the object's mesh (the model, in its own frame).
   observed points on the model, and model points in front of the observed surface) and with the mask
   (IoU of the projected model silhouette); ties go to the orientation nearest the mesh's own reference
   pose (where the stereo capture saw it, when the mesh says), so that a symmetric object is registered
-  the same way in every video;
+  the same way in every video. The first registration of a track (a video's frame 0, an episode's start)
+  assumes the object rests as the capture saw it, standing on its base: the mesh's up (its z, the capture's
+  support-plane normal) within ``upright_deg`` of the reference's, tried at every 15 deg of turn about it,
+  and preferred over any fit that scores within ``tie`` of it (a closed mug's mesh fits as well upside
+  down; only its opening, which the depth barely shows, tells them apart);
 * tracking: ICP from the previous frame's pose (and a constant-velocity prediction), coarse then fine.
   ICP slides along what a view leaves open (a mug's turn about its axis with the handle hidden), so the
   expected orientation, settled by a short ICP, is kept unless a turn fits clearly better, and no fit
@@ -193,16 +197,23 @@ class ObjectTracker:
 
     def register(self, obs, mask: np.ndarray, extra: list[np.ndarray] | None = None,
                  depth: np.ndarray | None = None, prefer: np.ndarray | None = None,
-                 max_turn_deg: float = 180.0) -> Fit | None:
+                 max_turn_deg: float = 180.0, resting: bool = False) -> Fit | None:
         """Global search over orientations; the best-scoring fit, its symmetric twins resolved towards
         ``prefer`` (a rotation: the last good pose's, when the track was lost) or else the reference.
-        With ``prefer``, fits turned more than ``max_turn_deg`` from it are not considered."""
+        With ``prefer``, fits turned more than ``max_turn_deg`` from it are not considered. ``resting``:
+        the object stands as the capture saw it (upright fits preferred, see the module's note)."""
         o3d = open3d()
 
         pts = np.asarray(obs.points)
         c = pts.mean(0)
         c = c + self.model.radius * 0.5 * c / np.linalg.norm(c)  # the centre lies behind the surface seen
+        resting = resting and self.o.upright_deg > 0 and self.model.reference is not None
         grid = [se3.make(R, c - R @ self.model.centre) for R in self.hypotheses()]
+        if resting:  # standing on the capture's support plane: the base on it, the centre under the points seen
+            ref = np.asarray(self.model.reference)
+            up = ref[:3, 2]
+            base = c - ((c - ref[:3, 3]) @ up) * up  # c dropped onto the plane
+            grid += [se3.make(R, base - R @ (self.model.centre * [1.0, 1.0, 0.0])) for R in self.upright_hypotheses()]
         near = list(extra or []) + ([] if self.model.reference is None else [np.asarray(self.model.reference)])
         coarse = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_filter(pts, 2 * self.o.voxel)))
         fits = []
@@ -214,7 +225,11 @@ class ObjectTracker:
             if not far:
                 T = self.icp(obs, T, self.o.inlier * 2, self.o.iterations)
             fits.append(self.assess(obs, T, mask, depth))
+        if resting:
+            fits = self.upright_if_close(fits)
         fits = self.polish(obs, mask, depth, fits)
+        if resting:
+            fits = self.upright_if_close(fits)
         if prefer is not None and max_turn_deg < 180.0:
             fits = [f for f in fits if np.degrees(Rotation.from_matrix(prefer.T @ f.T_cam_obj[:3, :3]).magnitude())
                     <= max_turn_deg]
@@ -228,15 +243,20 @@ class ObjectTracker:
         if ref is None:
             return top
         # a symmetric object fits as well turned onto itself: of the poses that put the surface where the
-        # best one does (ADD-S), take the one nearest the reference orientation, the same in every video
-        same = [f for f in fits if f.score >= best - self.o.tie and self.adds(f.T_cam_obj, top.T_cam_obj) < 2 * self.o.inlier]
+        # best one does, take the one nearest the reference orientation (the same in every video) or the last
+        # pose (continuity). On average (ADD-S) when the track goes on; from nothing, nearly all of it, since
+        # a mug turned about its axis moves only its handle, a tenth of it, and no last pose speaks for a turn
+        q = 95.0 if resting else None
+        same = [f for f in fits if f.score >= best - self.o.tie
+                and self.twin_distance(f.T_cam_obj, top.T_cam_obj, q) < 2 * self.o.inlier]
         return min(same, key=lambda f: Rotation.from_matrix(ref.T @ f.T_cam_obj[:3, :3]).magnitude())
 
-    def adds(self, Ta: np.ndarray, Tb: np.ndarray) -> float:
-        """Mean distance from each model point at pose a to the nearest model point at pose b (in b's
-        object frame, so the model's own KD-tree serves every pair)."""
+    def twin_distance(self, Ta: np.ndarray, Tb: np.ndarray, q: float | None = None) -> float:
+        """The mean (ADD-S), or the ``q``-th percentile, distance from the model's points at pose a to the
+        nearest model point at pose b (in b's object frame, so the model's own KD-tree serves every pair)."""
         query = self.model.points[:: max(1, len(self.model.points) // 300)]
-        return float(self.tree.query(se3.apply(se3.inv(Tb) @ Ta, query))[0].mean())
+        d = self.tree.query(se3.apply(se3.inv(Tb) @ Ta, query))[0]
+        return float(d.mean() if q is None else np.percentile(d, q))
 
     def polish(self, obs, mask, depth, fits: list[Fit]) -> list[Fit]:
         """The best few fits again from small turns about them (ICP's basin is narrower than the grid)."""
@@ -255,6 +275,20 @@ class ObjectTracker:
                     out.append(self.assess(obs, T, mask, depth))
         return out
 
+    def upright_if_close(self, fits: list[Fit]) -> list[Fit]:
+        """The upright fits, if the best of them scores within ``tie`` of the best of all; else all."""
+        up = self.reference_rotation()[:, 2]
+        cos = np.cos(np.radians(self.o.upright_deg))
+        upright = [f for f in fits if f.T_cam_obj[:3, 2] @ up >= cos]
+        if upright and max(f.score for f in upright) >= max(f.score for f in fits) - self.o.tie:
+            return upright
+        return fits
+
+    def upright_hypotheses(self) -> np.ndarray:
+        """The reference orientation turned about its up every 15 deg (a resting object's poses)."""
+        turns = Rotation.from_euler("z", np.arange(0.0, 360.0, 15.0)[:, None], degrees=True).as_matrix()
+        return self.reference_rotation() @ turns
+
     def hypotheses(self) -> np.ndarray:
         if not hasattr(self, "_hyp"):
             self._hyp = orientation_hypotheses(self.o.spins)
@@ -266,7 +300,7 @@ class ObjectTracker:
     def first(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray | None, float, bool]:
         """Register from scratch on this frame (the start of a video or of an episode)."""
         obs = self.observe(depth, mask)
-        fit = None if obs is None else self.register(obs, mask, depth=depth)
+        fit = None if obs is None else self.register(obs, mask, depth=depth, resting=True)
         if fit is None or fit.confidence < self.o.min_confidence:
             self.lost_frames += 1
             return None, 0.0 if fit is None else fit.confidence, False

@@ -16,7 +16,7 @@ from registry.options import check
 
 
 class IcpTracker(TrackerPlugin):
-    version = "4"
+    version = "5"
 
     @dataclass(frozen=True)
     class Options:
@@ -37,6 +37,7 @@ class IcpTracker(TrackerPlugin):
         max_turn_deg: float = 10.0  # per frame since the last good one: how far tracking or a re-registration may turn
         hold_tie: float = 0.03  # frame to frame: the expected orientation is kept unless a turn fits this much better
         hold_iterations: int = 3  # ... after so many ICP steps from it
+        upright_deg: float = 25.0  # first registration: fits with the mesh's up this near the capture's are preferred (0: off)
 
         def __post_init__(self):
             for k in ("model_points", "max_points", "iterations", "spins", "min_pixels", "retry_every"):
@@ -46,6 +47,7 @@ class IcpTracker(TrackerPlugin):
             check(0.0 <= self.min_confidence < 1.0, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
             check(self.tie >= 0, "tie", f"must be >= 0, got {self.tie}")
             check(self.erode_px >= 0, "erode_px", f"must be >= 0, got {self.erode_px}")
+            check(0.0 <= self.upright_deg <= 90.0, "upright_deg", f"must be in [0, 90] (degrees), got {self.upright_deg}")
 
     def follow(self, mesh: Mesh, camera: Camera) -> ObjectTracker:
         """An online tracker of one object: ``first(depth, mask)``, then ``update(depth, mask)`` per frame."""

@@ -92,3 +92,34 @@ def test_needs_metric_depth(place_video):
     with pytest.raises(ValueError, match="metric depth"):
         IcpTracker().track(video, DepthVideo(depth=depth.depth, kind="relative_disparity"), masks, meshes,
                            cap.camera)
+
+
+def test_a_resting_mug_registers_upright_on_its_reconstructed_mesh():
+    """The mug's reconstructed mesh is closed (its opening filled), so it fits the depth as well upside
+    down; registered from nothing where it rests on the table (the start of every video and episode), it
+    comes out standing, in each of eight scenes at random turns, and turned the true way in most."""
+    from plugins.capture.sim import SimCapture
+    from plugins.mesh.rgbd import RgbdMesh
+    from plugins.prompter.template import TemplatePrompter
+    from plugins.segmenter.color import ColorSegmenter
+    from plugins.sim.metrics import mesh_offset
+    from tests.perception.conftest import load_task
+
+    task = load_task("place")
+    cap = SimCapture(n_scenes=8).capture(task)
+    prompts = TemplatePrompter().expand(task["prompt"], [s.rgb for s in cap.scenes])
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    mesh = RgbdMesh().reconstruct(cap, masks, prompts.grasp)
+    mesh.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    offset = mesh_offset(mesh)
+    up_errs, errs = [], []
+    for scene in range(len(cap.scenes)):
+        still = Video(frames=cap.scenes[scene].rgb[None], fps=1.0, scene=scene, truth=cap.truth)
+        m = ColorSegmenter().segment(still, prompts.objects).of(prompts.grasp)[0]
+        T, conf, ok = IcpTracker().follow(mesh, cap.camera).first(cap.scenes[scene].depth, m)
+        gt = true_pose(cap, "grasp", scene) @ offset
+        assert ok, scene
+        up_errs.append(np.degrees(np.arccos(np.clip(T[:3, 2] @ gt[:3, 2], -1, 1))))
+        errs.append(np.degrees(se3.distance(T, gt)[1]))
+    assert max(up_errs) < 15.0, np.round(up_errs, 1)
+    assert np.median(errs) < 20.0, np.round(errs, 1)
