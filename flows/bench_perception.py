@@ -4,6 +4,7 @@ table (figures measured in this one run; the machine's load changes the timings,
 
     python -m flows.bench_perception                      # all six tasks
     python -m flows.bench_perception --tasks place,hang
+    python -m flows.bench_perception --resting 20 --tasks place,align   # first registrations at rest
 
 Per task: depth AbsRel (the seed's eq. 3.1 alone, and the robust calibration), mask IoU (colour
 segmenter), interpolation PSNR on the moving pixels (cross-fade vs flow), each object's Chamfer with
@@ -104,6 +105,42 @@ def mesh_chamfers(cap, stereo_masks, prompts) -> dict:
     return out
 
 
+def resting_registration(task_name: str, n_scenes: int) -> dict:
+    """The grasped object's first registration where it rests (the start of every video and episode) on
+    its mesh=rgbd mesh, in each of ``n_scenes`` captured scenes at random turns: the rotation error
+    against the truth with the tracker's resting prior (``upright_deg``) and without it."""
+    import numpy as np
+    import yaml
+
+    from flows.preflight import CONF
+    from plugins.capture.sim import SimCapture
+    from plugins.mesh.rgbd import RgbdMesh
+    from plugins.prompter.template import TemplatePrompter
+    from plugins.segmenter.color import ColorSegmenter
+    from plugins.sim.metrics import mesh_offset
+    from plugins.tracker.icp import IcpTracker
+    from registry import se3
+    from registry.artifacts import Video
+
+    task = yaml.safe_load((CONF / "task" / f"{task_name}.yaml").read_text())
+    cap = SimCapture(n_scenes=n_scenes).capture(task)
+    prompts = TemplatePrompter().expand(task["prompt"], [s.rgb for s in cap.scenes])
+    mesh = RgbdMesh().reconstruct(cap, ColorSegmenter().segment(cap.stereo_video(), prompts.objects), prompts.grasp)
+    mesh.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    offset = mesh_offset(mesh)
+    out = {}
+    for label, tracker in (("prior", IcpTracker()), ("no prior", IcpTracker(upright_deg=0.0))):
+        errs = []
+        for s in range(n_scenes):
+            still = Video(frames=cap.scenes[s].rgb[None], fps=1.0, scene=s, truth=cap.truth)
+            mask = ColorSegmenter().segment(still, prompts.objects).of(prompts.grasp)[0]
+            T, _, ok = tracker.follow(mesh, cap.camera).first(cap.scenes[s].depth, mask)
+            gt = se3.inv(cap.camera.T_world_cam) @ np.asarray(cap.truth["T_world_grasp"][s]) @ offset
+            errs.append(np.degrees(se3.distance(T, gt)[1]) if ok else 180.0)
+        out[label] = np.array(errs)
+    return out
+
+
 def meshes_only(task_name: str) -> dict:
     import yaml
 
@@ -134,8 +171,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default="insert,stack,align,pour,place,hang")
     ap.add_argument("--meshes", action="store_true", help="only the meshes' Chamfer distances (seconds per task)")
+    ap.add_argument("--resting", type=int, default=0, metavar="N",
+                    help="only the grasped object's first registration at rest, in N scenes, with and without the resting prior")
     args = ap.parse_args()
     tasks = args.tasks.split(",")
+    if args.resting:
+        import numpy as np
+
+        print("| task | tracker | median deg | within 20 deg | beyond 90 deg |\n|---|---|---:|---:|---:|")
+        for t in tasks:
+            for label, e in resting_registration(t, args.resting).items():
+                print(f"| {t} | {label} | {np.median(e):.1f} | {np.mean(e < 20):.0%} | {np.mean(e > 90):.0%} |", flush=True)
+        return
     if args.meshes:
         for t in tasks:
             r = meshes_only(t)
