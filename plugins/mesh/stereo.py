@@ -16,8 +16,8 @@
 4. its surface by marching cubes (scikit-image), closed by construction, lightly smoothed (Taubin) and
    decimated (open3d's quadric decimation).
 
-The mesh frame: origin on the support plane, on a round body's axis (``axis_centre``), else at the centre
-of the seen footprint; z up (the plane's normal), x along the horizontal viewing direction. ``T_cam_mesh`` records where the camera saw that frame.
+The mesh frame: origin at the centre of the footprint on the support plane, z up (the plane's normal),
+x along the horizontal viewing direction. ``T_cam_mesh`` records where the camera saw that frame.
 """
 from __future__ import annotations
 
@@ -108,10 +108,8 @@ class StereoMesh(MeshPlugin):
         local = se3.apply(se3.inv(T_cam_mesh), pts)
         depth = self.depth_of(capture, mask, K)
         occ, origin = carve(local, depth, mask, K, T_cam_mesh, o.rim_quantile, o.voxel, o.carve_tol)
-        axis = axis_centre(local[local[:, 2] > -0.01])
-        shift = np.zeros(3) if axis is None else axis
-        verts, faces = surface(occ, origin - shift, o.voxel, o.max_faces)
-        return Mesh(name=name, vertices=verts, faces=faces, T_cam_mesh=T_cam_mesh @ se3.trans(*shift))
+        verts, faces = surface(occ, origin, o.voxel, o.max_faces)
+        return Mesh(name=name, vertices=verts, faces=faces, T_cam_mesh=T_cam_mesh)
 
     def observed_points(self, capture: Capture, mask: np.ndarray, K: np.ndarray, name: str) -> np.ndarray:
         o3d = open3d()
@@ -167,34 +165,6 @@ class StereoMesh(MeshPlugin):
         origin = R @ np.array([centre_xy[0], centre_xy[1], 0.0])
         origin = origin - (origin @ up + c) * up  # on the plane
         return se3.make(R, origin)
-
-
-def axis_centre(local: np.ndarray) -> np.ndarray | None:
-    """Where a round body's vertical axis meets the support plane (mesh frame), or None when the seen
-    surface is not round: a circle fitted (algebraically, least squares) to the seen points' footprint,
-    the points off it (a handle) dropped in three rounds. Round: at most as wide as the points' lateral
-    extent (a flat face fits a huge circle), within a tenth of its radius of most of the points.
-    The origin goes there rather than to the middle of the seen points' extent: a turn of the mesh about
-    its z (a tracker's mistaken turn of a half-hidden handle) then leaves the body where it is. Off the
-    axis (place's mug: 1.7 cm, toward its handle), a turn by 140 deg moved the mug's believed centre by
-    3.1 cm, and the policy set it down that far off the nozzle."""
-    x, y = local[:, 0], local[:, 1]
-    keep = np.ones(len(x), dtype=bool)
-    for _ in range(3):
-        A = np.column_stack([x[keep], y[keep], np.ones(keep.sum())])
-        (d, e, f), *_ = np.linalg.lstsq(A, -(x[keep] ** 2 + y[keep] ** 2), rcond=None)
-        cx, cy = -d / 2, -e / 2
-        r = float(np.sqrt(max(cx * cx + cy * cy - f, 0.0)))
-        res = np.abs(np.hypot(x - cx, y - cy) - r)
-        keep = res < max(2.5 * float(np.median(res[keep])), 1e-3)
-    round_ = (r <= 0.5 * (y.max() - y.min()) * ROUND_WIDTH and keep.mean() >= ROUND_KEEPS
-              and float(np.median(res[keep])) <= ROUND_RESIDUAL * r)
-    return np.array([cx, cy, 0.0]) if round_ else None
-
-
-ROUND_WIDTH = 1.2  # a round body's radius at most this times half the seen lateral extent
-ROUND_KEEPS = 0.6  # share of the seen points on its circle
-ROUND_RESIDUAL = 0.1  # their median distance from it, relative to the radius
 
 
 def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: np.ndarray,

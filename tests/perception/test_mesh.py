@@ -96,23 +96,6 @@ def test_rgbd_meshes_are_metric_and_closed(scene_of, task_name, bound):
     assert q["mesh_volume_err"] < 0.4, q
 
 
-@pytest.mark.parametrize("task_name", ["place", "pour"])
-def test_a_round_body_has_its_origin_on_its_axis(scene_of, task_name):
-    """A handled mug or teacup (and a plain pitcher) gets its mesh origin on its body's axis, not in the
-    middle of the seen extent, which the handle pulls aside (place's mug: 1.7 cm): a turn about the
-    mesh's z then leaves the body where it was."""
-    from plugins.mesh.rgbd import RgbdMesh
-
-    task, cap, prompts, _ = scene_of(task_name)
-    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
-    names = [prompts.grasp] + ([prompts.target] if task_name == "pour" else [])
-    for name in names:
-        mesh = RgbdMesh().reconstruct(cap, masks, name)
-        mesh.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
-        off = mesh_offset(mesh)[:3, 3]  # the mesh origin in the true frame (origin on the axis)
-        assert np.hypot(off[0], off[1]) < 0.006, (name, off)
-
-
 def test_a_hand_can_take_the_reconstructed_hanger_by_its_bar(scene_of):
     """The flat hanger's trouser bar, seen from a slant, keeps two parallel faces 12 mm apart: antipodal
     grasps from above are found on it as on the library mesh (6 were left when the shadow was solid)."""
