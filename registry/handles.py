@@ -53,10 +53,12 @@ class RobotHandle(ABC):
         """``T_world_ee`` of arm joint positions ``q`` (kinematics only, the simulation untouched)."""
 
     @abstractmethod
-    def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None) -> np.ndarray | None:
+    def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None, local: bool = False) -> np.ndarray | None:
         """Joint positions reaching ``T_world_ee`` within tolerance, or None when unreachable; searched
         from ``q_init`` (default: the current ``q``) first. Deterministic given its arguments: any
-        restarts are seeded afresh on every call, never by the calls before."""
+        restarts are seeded afresh on every call, never by the calls before. ``local``: from ``q_init``
+        only, no restarts (a step along a path: a restart lands on another branch, which a path step
+        rejects as a jump anyway, so the restarts would only cost time)."""
 
     @abstractmethod
     def command(self, q: np.ndarray) -> None:

@@ -168,12 +168,12 @@ class UrdfRobotHandle(RobotHandle):
         """``T_world_ee`` from Pinocchio for arm joints ``q``."""
         return self.T_world_base @ self.robot.kin.fk(q)
 
-    def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None) -> np.ndarray | None:
+    def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None, local: bool = False) -> np.ndarray | None:
         q0 = self.q() if q_init is None else np.asarray(q_init, float)
         c = self.robot.opts.ik
         return self.robot.kin.ik(self.T_base_world @ np.asarray(T_world_ee, float), q0,
-                                 restarts=c.restarts, iters=c.iters, damping=c.damping, pos_tol=c.pos_tol,
-                                 rot_tol=np.deg2rad(c.rot_tol_deg))
+                                 restarts=0 if local else c.restarts, iters=c.iters, damping=c.damping,
+                                 pos_tol=c.pos_tol, rot_tol=np.deg2rad(c.rot_tol_deg))
 
     # -- commands
     def command(self, q: np.ndarray) -> None:

@@ -52,11 +52,13 @@ def reachable_along(handle: RobotHandle, q0: np.ndarray, poses, pass_over: int =
 def chain_ik(handle: RobotHandle, q: np.ndarray, T_from: np.ndarray, T_to: np.ndarray, max_jump: float,
              step_m: float, step_rad: float) -> np.ndarray | None:
     """IK along the straight line from ``T_from`` (reached at ``q``) to ``T_to``, each solution seeded by
-    the one before; None on a miss or a jump of any joint over ``max_jump``."""
+    the one before, without restarts (``local``); None on a miss or a jump of any joint over ``max_jump``.
+    (With restarts, on hang/panda's episodes 0-1, the restarts after 1372 failed seeded steps jumped in
+    83-90% of them and rescued 7, in 44-55% of the grasp choice's time.)"""
     dt, dr = se3.distance(T_from, T_to)
     n = int(np.ceil(max(dt / step_m, dr / step_rad, 1.0)))
     for Tk in (se3.interpolate(T_from, T_to, (k + 1) / n) for k in range(n)):
-        q_next = handle.ik(Tk, q)
+        q_next = handle.ik(Tk, q, local=True)
         if q_next is None or np.abs(q_next - q).max() > max_jump:
             return None
         q = q_next
@@ -101,9 +103,11 @@ def choose_grasp(handle: RobotHandle, grasps, T_world_obj, path_world, avoid, ma
             q_pre = handle.ik(T_ee @ se3.trans(z=-PREGRASP), q_grasp)
             if q_pre is None:
                 continue
+            if avoid(q_pre) or avoid(q_grasp):  # before the carry, which costs most of the time
+                continue
             carried = reachable_along(handle, q_grasp, [T @ g.T_obj_ee for T in path_world],
                                       pass_over if top is None else 0)
-            if carried is None or any(avoid(q) for q in (q_pre, q_grasp, carried[0])):
+            if carried is None or avoid(carried[0]):
                 continue
             if carried[1]:
                 if detour is None or carried[1] < detour[0]:

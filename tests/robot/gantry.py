@@ -155,7 +155,7 @@ class GantryHandle(RobotHandle):
         R = Rotation.from_euler("ZYX", q[3:6])
         return self.T_world_base @ se3.make(R, q[:3]) @ se3.trans(z=GRASP)
 
-    def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None) -> np.ndarray | None:
+    def ik(self, T_world_ee: np.ndarray, q_init: np.ndarray | None = None, local: bool = False) -> np.ndarray | None:
         q0 = self.q() if q_init is None else np.asarray(q_init, float)
         T = se3.inv(self.T_world_base) @ np.asarray(T_world_ee, float)
         ang = Rotation.from_matrix(T[:3, :3]).as_euler("ZYX")  # pitch in [-pi/2, pi/2]: one branch

@@ -185,6 +185,19 @@ def test_ik_is_deterministic_per_call(sim):
     assert np.array_equal(h.ik(far, seed), first)
 
 
+def test_local_ik_searches_from_its_seed_only(sim):
+    """A path step (``local``) does not restart elsewhere: a pose that only a restart reaches from the
+    seed is missed, and a step from a solution stays on its branch."""
+    model, data, h = sim
+    down = se3.rot("x", np.pi)
+    far = se3.trans(0.3, -0.5, 0.1) @ down
+    seed = h.home_q + 1.5
+    q = h.ik(far, seed)
+    assert q is not None and h.ik(far, seed, local=True) is None
+    q_step = h.ik(se3.trans(0.31, -0.5, 0.1) @ down, q, local=True)
+    assert q_step is not None and np.abs(q_step - q).max() < 0.1
+
+
 def test_arm_collides(sim):
     model, data, h = sim
     down = se3.rot("x", np.pi)

@@ -34,7 +34,7 @@ class ToyHandle:
         q = np.asarray(q, float)
         return se3.make(Rotation.from_rotvec(q[3:]).as_matrix(), q[:3])
 
-    def ik(self, T, q_init=None):
+    def ik(self, T, q_init=None, local=False):
         self.ik_calls += 1
         p = T[:3, 3]
         if np.linalg.norm(p) > self.reach or self.unreachable(T):
