@@ -36,7 +36,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from plugins.common.o3d import open3d
-from plugins.tracker.model import Fit, Model, backproject, orientation_hypotheses, voxel_filter
+from plugins.tracker.model import (Fit, Model, backproject, orientation_hypotheses, resting_orientations,
+                                   turned_deg, voxel_filter)
 from registry import se3
 from registry.artifacts import Camera
 
@@ -213,7 +214,7 @@ class ObjectTracker:
             ref = np.asarray(self.model.reference)
             up = ref[:3, 2]
             base = c - ((c - ref[:3, 3]) @ up) * up  # c dropped onto the plane
-            grid += [se3.make(R, base - R @ (self.model.centre * [1.0, 1.0, 0.0])) for R in self.upright_hypotheses()]
+            grid += [se3.make(R, base - R @ (self.model.centre * [1.0, 1.0, 0.0])) for R in resting_orientations(self.reference_rotation())]
         near = list(extra or []) + ([] if self.model.reference is None else [np.asarray(self.model.reference)])
         coarse = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_filter(pts, 2 * self.o.voxel)))
         fits = []
@@ -284,11 +285,6 @@ class ObjectTracker:
             return upright
         return fits
 
-    def upright_hypotheses(self) -> np.ndarray:
-        """The reference orientation turned about its up every 15 deg (a resting object's poses)."""
-        turns = Rotation.from_euler("z", np.arange(0.0, 360.0, 15.0)[:, None], degrees=True).as_matrix()
-        return self.reference_rotation() @ turns
-
     def hypotheses(self) -> np.ndarray:
         if not hasattr(self, "_hyp"):
             self._hyp = orientation_hypotheses(self.o.spins)
@@ -306,8 +302,3 @@ class ObjectTracker:
             return None, 0.0 if fit is None else fit.confidence, False
         self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True
-
-
-def turned_deg(fit: Fit, R: np.ndarray) -> float:
-    """How far the fit's orientation is turned from ``R`` (degrees)."""
-    return float(np.degrees(Rotation.from_matrix(R.T @ fit.T_cam_obj[:3, :3]).magnitude()))

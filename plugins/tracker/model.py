@@ -35,6 +35,12 @@ def orientation_hypotheses(spins: int = 3) -> np.ndarray:
     return np.einsum("aij,bjk->abik", cube, turns).reshape(-1, 3, 3)
 
 
+def resting_orientations(R_ref: np.ndarray) -> np.ndarray:
+    """The reference orientation turned about its up every 15 deg (the poses of an object at rest)."""
+    turns = Rotation.from_euler("z", np.arange(0.0, 360.0, 15.0)[:, None], degrees=True).as_matrix()
+    return R_ref @ turns
+
+
 @dataclass
 class Fit:
     T_cam_obj: np.ndarray
@@ -107,3 +113,8 @@ def coarse(tm, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(tm.vertices), o3d.utility.Vector3iVector(tm.faces))
     m = m.simplify_quadric_decimation(max_faces)
     return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.triangles, dtype=np.int64)
+
+
+def turned_deg(fit: Fit, R: np.ndarray) -> float:
+    """How far the fit's orientation is turned from ``R`` (degrees)."""
+    return float(np.degrees(Rotation.from_matrix(R.T @ fit.T_cam_obj[:3, :3]).magnitude()))
