@@ -123,3 +123,78 @@ def test_a_resting_mug_registers_upright_on_its_reconstructed_mesh():
         errs.append(np.degrees(se3.distance(T, gt)[1]))
     assert max(up_errs) < 15.0, np.round(up_errs, 1)
     assert np.median(errs) < 20.0, np.round(errs, 1)
+
+
+@pytest.fixture(scope="module")
+def align_video():
+    """Align's first video as the pipeline sees it: calibrated depth from the depth stand-in, colour masks,
+    meshes reconstructed from the capture (the blue mug stands still while the green one is carried)."""
+    from flows import steps
+    from plugins.capture.sim import SimCapture
+    from plugins.mesh.rgbd import RgbdMesh
+    from plugins.prompter.template import TemplatePrompter
+    from plugins.segmenter.color import ColorSegmenter
+    from tests.perception.conftest import load_task
+
+    task = load_task("align")
+    cap = SimCapture(n_scenes=4).capture(task)
+    prompts = TemplatePrompter().expand(task["prompt"], [s.rgb for s in cap.scenes])
+    stereo_masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    meshes = {n: RgbdMesh().reconstruct(cap, stereo_masks, n) for n in prompts.objects}
+    for m in meshes.values():
+        m.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    from plugins.interpolator.flow import FlowInterpolator
+
+    video = FlowInterpolator().interpolate(SimVideo(failure_rate=0.0).generate(cap, 1, prompts, task, seed=1), 2)
+    depth = steps.calibrate(SimDepth().estimate(video), cap.scenes[1].depth)[0]
+    return cap, prompts, meshes, video, depth, ColorSegmenter().segment(video, prompts.objects)
+
+
+def true_track(cap, video, role: str, n: int) -> np.ndarray:
+    """The object's true camera-frame poses at the video's ``n`` frames (the truth has its own times)."""
+    times = np.arange(n) / video.fps
+    T_world = se3.resample(np.asarray(video.truth["poses"][role]), np.asarray(video.truth["times"]), times)
+    return se3.inv(cap.camera.T_world_cam)[None] @ T_world
+
+
+def test_a_still_mug_stays_where_it_was_registered(align_video):
+    """The blue mug stands still while the green one is carried past and onto it. Frame to frame, ICP on
+    the calibrated depth turned it about its axis by 20-60 deg (the turn the view leaves open); held at
+    rest while none of its pixels moves, and back at its registered pose once the green mug has passed,
+    it stays within a few degrees. The carried mug is still followed (it does not stay at rest)."""
+    cap, prompts, meshes, video, depth, masks = align_video
+    from plugins.sim.metrics import mesh_offset
+
+    track = IcpTracker().track(video, depth, masks, meshes, cap.camera)
+    n = len(depth.depth)
+    est = track.poses[prompts.target]
+    gt = true_track(cap, video, "target", n) @ mesh_offset(meshes[prompts.target])
+    turned = np.array([np.degrees(se3.distance(a, b)[1]) for a, b in zip(est, gt)])
+    assert turned.max() < 5.0, np.round(turned[::8], 1)
+    gt = true_track(cap, video, "grasp", n) @ mesh_offset(meshes[prompts.grasp])
+    err = np.linalg.norm(track.poses[prompts.grasp][:, :3, 3] - gt[:, :3, 3], axis=1)
+    assert np.median(err) < 0.03 and gt[-1, 2, 3] != gt[0, 2, 3], np.round(err[::8], 3)
+
+
+def test_rest_is_judged_by_new_pixels_and_depth():
+    """An occluder only takes pixels away (still at rest); a shift of a few pixels or a move of 2 cm
+    towards the camera is motion; a sliver left in view cannot tell (hidden)."""
+    from plugins.tracker.model import Fit
+    from plugins.tracker.rest import Anchor
+
+    rng = np.random.default_rng(0)
+    mask = np.zeros((120, 160), dtype=bool)
+    mask[40:80, 50:90] = True
+    depth = 0.8 + 0.004 * rng.standard_normal(mask.shape)  # the depth's per-pixel noise, ~4 mm
+    anchor = Anchor(new_share=0.02, depth_tol=0.008, min_visible=0.3, erode_px=2)
+    anchor.set(Fit(np.eye(4), 1.0, 1.0, 1.0, 0.0), mask, depth)
+    noisy = lambda: depth + 0.004 * rng.standard_normal(mask.shape)  # noqa: E731
+    bitten = mask.copy()
+    bitten[40:60, 50:70] = False  # a quarter hidden behind the gripper
+    assert anchor.state(mask, noisy()) == "still"
+    assert anchor.state(bitten, noisy()) == "still"
+    assert anchor.state(np.roll(mask, 3, axis=1), noisy()) == "changed"
+    assert anchor.state(mask, noisy() - 0.02) == "changed"
+    sliver = np.zeros_like(mask)
+    sliver[40:80, 50:55] = True
+    assert anchor.state(sliver, noisy()) == "hidden"
