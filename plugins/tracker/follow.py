@@ -36,7 +36,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from plugins.common.o3d import open3d
-from plugins.tracker.rest import Anchor
 from plugins.tracker.model import (Fit, Model, backproject, orientation_hypotheses, resting_orientations,
                                    turned_deg, voxel_filter)
 from registry import se3
@@ -54,9 +53,6 @@ class ObjectTracker:
         self.T: np.ndarray | None = None  # the last good pose (T_cam_obj)
         self.T_before: np.ndarray | None = None  # the good pose before it (a constant-velocity guess)
         self.lost_frames = 0
-        self.confidence = 0.0  # the last good frame's (a frame held at rest answers with it)
-        self.moved = False  # displaced since its first registration (then the rest rule is off)
-        self.anchor = Anchor(opts.rest_new_share, opts.rest_depth_tol, opts.rest_min_visible, opts.erode_px)
 
     # -- one frame -----------------------------------------------------------------------------------
     def update(self, depth: np.ndarray, mask: np.ndarray, guess: np.ndarray | None = None
@@ -68,9 +64,6 @@ class ObjectTracker:
                 return self.first(depth, mask)
             self.lost_frames += 1
             return None, 0.0, False
-        if guess is None and (held := self.at_rest(mask, depth)) is not None:
-            return held
-        resting = guess is None and not self.moved and self.lost_frames == 0 and self.o.rest_new_share > 0
         obs = self.observe(depth, mask)
         if obs is None:
             self.lost_frames += 1
@@ -93,35 +86,10 @@ class ObjectTracker:
             self.lost_frames += 1
             self.T_before = None
             return self.T, 0.0 if fit is None else fit.confidence, False
-        if resting and self.displacement(fit.T_cam_obj) < self.o.rest_move:
-            self.T_before = self.T  # pixels changed (an occluder's edge), the object did not move
-            self.anchor.refresh(mask, depth)
-            return self.T, fit.confidence, True
         # the first good frame after a loss has no velocity to go by (nor an orientation to keep)
         self.T_before = None if self.lost_frames else self.T
-        self.moved = True
-        self.T, self.confidence, self.lost_frames = fit.T_cam_obj, fit.confidence, 0
+        self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True
-
-    def at_rest(self, mask: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, float, bool] | None:
-        """The frame's result if it shows the object where it was registered (``rest.py``), else None.
-        Where its pixels are the registered frame's, it is at the registered pose, also after it seemed
-        to move (a mug passing in front) and back from behind an occluder; while it has not moved and too
-        little of it is in view to tell, the frame is invalid and the pose kept."""
-        state = self.anchor.state(mask, depth)
-        if state == "still":
-            self.T = self.T_before = self.anchor.T  # no velocity
-            self.lost_frames = 0
-            return self.T, self.anchor.confidence, True
-        if state == "hidden" and not self.moved:
-            self.lost_frames += 1
-            return self.T, 0.0, False
-        return None
-
-    def displacement(self, T_cam_obj: np.ndarray) -> float:
-        """How far the object's centre at this pose is from the last good pose's (metres)."""
-        c = self.model.centre
-        return float(np.linalg.norm(T_cam_obj[:3, :3] @ c + T_cam_obj[:3, 3] - self.T[:3, :3] @ c - self.T[:3, 3]))
 
     def observe(self, depth: np.ndarray, mask: np.ndarray):
         """The mask's depth points (eroded: edge pixels mix object and background), downsampled."""
@@ -332,6 +300,5 @@ class ObjectTracker:
         if fit is None or fit.confidence < self.o.min_confidence:
             self.lost_frames += 1
             return None, 0.0 if fit is None else fit.confidence, False
-        self.T, self.confidence, self.lost_frames = fit.T_cam_obj, fit.confidence, 0
-        self.anchor.set(fit, mask, depth)  # where a later frame is judged at rest
+        self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True

@@ -16,7 +16,7 @@ from registry.options import check
 
 
 class IcpTracker(TrackerPlugin):
-    version = "6"
+    version = "5"
 
     @dataclass(frozen=True)
     class Options:
@@ -38,12 +38,6 @@ class IcpTracker(TrackerPlugin):
         hold_tie: float = 0.03  # frame to frame: the expected orientation is kept unless a turn fits this much better
         hold_iterations: int = 3  # ... after so many ICP steps from it
         upright_deg: float = 25.0  # first registration: fits with the mesh's up this near the capture's are preferred (0: off)
-        # at rest (plugins/tracker/rest.py): a frame whose mask adds at most this share of new pixels to the
-        # first registered frame's, with the depth of the pixels both show unchanged, keeps that pose (0: off)
-        rest_new_share: float = 0.02
-        rest_depth_tol: float = 0.008  # metres: median depth change of those pixels from the frame before
-        rest_min_visible: float = 0.3  # share of the registered frame's pixels in view: fewer, the frame is invalid
-        rest_move: float = 0.01  # metres: until its centre is tracked this far off, the object stays at rest
 
         def __post_init__(self):
             for k in ("model_points", "max_points", "iterations", "spins", "min_pixels", "retry_every"):
@@ -53,10 +47,6 @@ class IcpTracker(TrackerPlugin):
             check(0.0 <= self.min_confidence < 1.0, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
             check(self.tie >= 0, "tie", f"must be >= 0, got {self.tie}")
             check(self.erode_px >= 0, "erode_px", f"must be >= 0, got {self.erode_px}")
-            check(0.0 <= self.rest_new_share < 1.0, "rest_new_share", f"must be in [0, 1), got {self.rest_new_share}")
-            check(self.rest_move > 0, "rest_move", f"must be > 0 (metres), got {self.rest_move}")
-            check(self.rest_depth_tol > 0, "rest_depth_tol", f"must be > 0 (metres), got {self.rest_depth_tol}")
-            check(0.0 < self.rest_min_visible <= 1.0, "rest_min_visible", f"must be in (0, 1], got {self.rest_min_visible}")
             check(0.0 <= self.upright_deg <= 90.0, "upright_deg", f"must be in [0, 90] (degrees), got {self.upright_deg}")
 
     def follow(self, mesh: Mesh, camera: Camera) -> ObjectTracker:
