@@ -1,31 +1,24 @@
 """One object tracked through RGB-D frames with open3d's point-to-plane ICP (``tracker=icp``'s work,
-offline over a video and online in the rollout).
+offline over a video and online in the rollout): the masked depth pixels, back-projected into the camera
+frame, are registered to points sampled on the object's mesh (the model, in its own frame).
 
-Per object: the masked depth pixels, back-projected into the camera frame, are registered to points
-sampled on the object's mesh (the model, in its own frame).
-
-* registration (frame 0, and again after a loss): ICP from many orientation hypotheses (the 24 rotations
-  of the cube, each turned about its vertical in three steps), each started with the model's centre
-  behind the observed surface; every result is scored by its agreement with the depth (the share of
-  observed points on the model, and model points in front of the observed surface) and with the mask
-  (IoU of the projected model silhouette); ties go to the orientation nearest the mesh's own reference
-  pose (where the stereo capture saw it, when the mesh says), so that a symmetric object is registered
-  the same way in every video. The first registration of a track (a video's frame 0, an episode's start)
-  assumes the object rests as the capture saw it, standing on its base: the mesh's up (its z, the capture's
-  support-plane normal) within ``upright_deg`` of the reference's, tried at every 15 deg of turn about it,
-  and preferred over any fit that scores within ``tie`` of it (a closed mug's mesh fits as well upside
-  down; only its opening, which the depth barely shows, tells them apart);
-* tracking: ICP from the previous frame's pose (and a constant-velocity prediction), coarse then fine.
-  ICP slides along what a view leaves open (a mug's turn about its axis with the handle hidden), so the
-  expected orientation, settled by a short ICP, is kept unless a turn fits clearly better, and no fit
-  turned more than ``max_turn_deg`` in one frame is taken;
-* confidence per frame: the share of observed points within ``inlier`` of the model, times the share
-  of mask pixels the model's silhouette covers (both robust to occlusion: a gripper hides part of the
-  object, it does not move the rest). Tracking picks its fit by that confidence less the share of the
-  model's visible points seen in front of the observed surface (a model slid towards the camera onto its
-  own back wall fits the points well; it cannot be where the camera sees past it). Below
-  ``min_confidence`` the track is lost: re-registration is tried at once, and the frame is marked
-  invalid if that fails too.
+* registration (frame 0, and again after a loss): ICP from the cube's 24 rotations, each turned about its
+  vertical in three steps, started with the model's centre behind the observed surface; each result is
+  scored by its agreement with the depth (observed points on the model, model points in front of the
+  observed surface) and the mask (IoU of the model's silhouette); ties go to the orientation nearest the
+  mesh's reference pose (where the stereo capture saw it), so a symmetric object is registered the same
+  way in every video. A track's first registration (a video's frame 0, an episode's start) assumes the
+  object rests as captured: the mesh's up within ``upright_deg`` of the reference's, every 15 deg of turn
+  about it, preferred over any fit within ``tie`` of it (a closed mug's mesh fits as well upside down);
+* tracking: ICP from the previous pose (and a constant-velocity prediction), coarse then fine. ICP slides
+  along what a view leaves open (a mug's turn with the handle hidden), so the expected orientation,
+  settled by a short ICP, is kept unless a turn fits clearly better; no fit turned more than
+  ``max_turn_deg`` in one frame is taken;
+* confidence per frame: the share of observed points within ``inlier`` of the model times the share of
+  mask pixels the silhouette covers (robust to occlusion). Tracking picks its fit by that confidence less
+  the share of the model's visible points in front of the observed surface (a model slid onto its own
+  back wall fits the points; it cannot be where the camera sees past it). Below ``min_confidence`` the
+  track is lost: re-registration is tried at once, and the frame is invalid if that fails too.
 """
 from __future__ import annotations
 
