@@ -108,6 +108,8 @@ def _fingers(child, o: UrdfRobotOptions, finger_joints, q_open, q_closed) -> Non
         for e in joint_eqs:
             child.delete(e)
         slaved = set()
+        if g.centred and len(finger_joints) == 2:
+            _centre(child, finger_joints)
     finger_bodies = set()
     for i, fj in enumerate(finger_joints):
         j = child.joint(fj)
@@ -141,6 +143,18 @@ def _fingers(child, o: UrdfRobotOptions, finger_joints, q_open, q_closed) -> Non
                 geom.solimp = list(g.solimp)
             if g.rgba is not None:
                 geom.rgba = list(g.rgba)
+
+
+def _centre(child, finger_joints) -> None:
+    """Hold two separately driven fingers symmetric (finger2 = finger1), as a real hand's geared fingers
+    are: both push at their force limit on a held object, so without it the pair has no preferred place
+    along the closing axis and drifts with the object under gravity and the arm's accelerations (a tilted
+    pitcher slid 12 mm along it, then squeezed out). The actuators still press; the equality only centres."""
+    import mujoco
+
+    e = child.add_equality()
+    e.type = mujoco.mjtEq.mjEQ_JOINT
+    e.name1, e.name2 = finger_joints[1], finger_joints[0]
 
 
 def add_parallel_jaw(child, ee_frame: str, T_ee_grasp: np.ndarray, names: list[str], add: AddedGripper,

@@ -101,12 +101,15 @@ def set_free_pose(model, data, name: str, T: np.ndarray) -> None:
     mujoco.mj_forward(model, data)
 
 
-def pick_and_carry(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, xy=(0.5, -0.12)) -> dict:
-    """Grasp the mug, lift 20 cm, carry 20 cm sideways while turning the wrist 30 deg, release."""
+def grasp_mug(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, xy=(0.5, -0.12), noslip: int = 0):
+    """The scene with the mug at ``xy``, ``yaw``, grasped by the first antipodal grasp IK reaches.
+    Returns ``(out, sim)``: ``out`` as ``pick_and_carry`` fills it; ``sim`` (model, data, handle, step,
+    T_g, T_ee_obj), or None when no grasp was reached."""
     from plugins.grasp.antipodal import AntipodalGrasp
     from plugins.robot import motion
 
     model, data = build_scene(robot, elliptic)
+    model.opt.noslip_iterations = noslip
     h = robot.bind(model, data)
     h.reset()
     T_obj0 = se3.trans(xy[0], xy[1], 0.0) @ se3.rot("z", yaw)
@@ -137,18 +140,29 @@ def pick_and_carry(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, 
         break
     if chosen is None:
         out["stage"] = "ik"
-        return out
+        return out, None
     g, T_g, T_pre, q_pre = chosen
     out["grasp"] = g
     motion.move_to(step, h, q_pre, duration=1.5)
     if not motion.move_ee_linear(step, h, h.ee_pose(), T_g, duration=1.0, n_waypoints=8):
         out["stage"] = "approach"
-        return out
+        return out, None
     out["approach_err"] = se3.distance(h.ee_pose(), T_g)
     motion.actuate_gripper(step, h, True, 0.6)
     out["opening_closed"] = h.gripper_opening()
     out["touching"] = h.touching(model.body("mug").id)
     T_ee_obj = se3.inv(h.ee_pose()) @ body_pose(model, data, "mug")
+    return out, (model, data, h, step, T_g, T_ee_obj)
+
+
+def pick_and_carry(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, xy=(0.5, -0.12)) -> dict:
+    """Grasp the mug, lift 20 cm, carry 20 cm sideways while turning the wrist 30 deg, release."""
+    from plugins.robot import motion
+
+    out, sim = grasp_mug(robot, yaw, grasp_plugin, elliptic, xy)
+    if sim is None:
+        return out
+    model, data, h, step, T_g, T_ee_obj = sim
     # lift, then carry sideways while turning 30 deg about world z
     T_up = se3.trans(z=0.2) @ T_g
     out["stage"] = "lift"
