@@ -8,4 +8,3 @@ observe: camera        # camera: the configured segmenter and an online tracker 
 reanchor_after: 3      # held: the grasp is measured again once the camera sees the object elsewhere in the hand this many steps in a row (0: never)
 grasp_attempts: 3      # fingers closed on nothing (the gripper senses it): open, back off along the approach and grasp again, another way; this many tries in all
 pass_over: 3           # a predicted pose out of reach: the hand goes to a later one of the horizon, up to this many passed over (also when choosing the grasp, if no grasp carries the object along the whole plan)
-noslip: 10             # MuJoCo's no-slip iterations in the rollout's world (0: off): its soft friction otherwise lets a held object creep in the fingers under a steady load (pour's pitcher slid out while tilting)

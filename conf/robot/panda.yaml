@@ -26,7 +26,8 @@ gripper:
   force: 40               # N per finger, actuator force limit
   damping: 5.0
   armature: 0.5           # reflected inertia of the finger drive (kg): keeps the contacts stiff
-  solref: [-40000, -150]  # pad contacts: direct stiffness (N/m) and damping (N s/m), ~1 mm at 40 N
+  solref: [-40000, -600]  # pad contacts: direct stiffness (N/m) and damping (N s/m), ~1 mm at 40 N; the damping also
+                          # stiffens their friction: at 150 a pitcher squeezed 7 mm off its axis crept out of the pads
   friction: [1.5, 0.05, 0.001]   # sliding, torsional (m), rolling: pads resist turning in the grasp
   condim: 4
   max_opening: 0.08

@@ -29,7 +29,7 @@ gripper:
   force: 40               # N per finger
   damping: 5.0
   armature: 0.5
-  solref: [-40000, -150]
+  solref: [-40000, -600]  # as the panda's pads
   friction: [1.5, 0.05, 0.001]
   condim: 4
   max_opening: 0.08

@@ -53,9 +53,6 @@ class SimEvaluator(EvaluatorPlugin):
             def observer(world):
                 return CameraObserver(world, meshes, prompts, segmenter, tracker)
         world = SimWorld(task, robot=robot, particles=True)
-        # without it a grasp held by friction creeps under a steady load: a pitcher squeezed 7 mm off its
-        # axis slid 10 mm out of the pads while tilting, then was pressed out of them
-        world.model.opt.noslip_iterations = lim.noslip
         handle = robot.bind(world.model, world.data)
         starts = sample_scenes(task, episodes, held_out=True, seed=seed)
         indices = list(range(episodes)) if only is None else list(only)

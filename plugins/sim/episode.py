@@ -53,7 +53,6 @@ class Limits:
     reanchor_after: int = 3  # held: the grasp is measured again once seen elsewhere this many steps in a row (0: never)
     grasp_attempts: int = 3  # fingers closed on nothing: back off and grasp again, this many tries in all
     pass_over: int = 3  # out of reach, the hand may go to a later pose of the horizon, this many passed over
-    noslip: int = 10  # MuJoCo's no-slip iterations in the rollout (0: off): its soft friction lets a held object creep
 
     def __post_init__(self):
         check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
@@ -63,7 +62,6 @@ class Limits:
         check(self.observe in ("camera", "sim"), "observe", f"must be 'camera' or 'sim', got '{self.observe}'")
         check(self.reanchor_after >= 0, "reanchor_after", f"must be >= 0, got {self.reanchor_after}")
         check(self.pass_over >= 0, "pass_over", f"must be >= 0, got {self.pass_over}")
-        check(self.noslip >= 0, "noslip", f"must be >= 0, got {self.noslip}")
         check(self.grasp_attempts >= 1, "grasp_attempts", f"must be >= 1, got {self.grasp_attempts}")
 
 

@@ -101,7 +101,7 @@ def set_free_pose(model, data, name: str, T: np.ndarray) -> None:
     mujoco.mj_forward(model, data)
 
 
-def grasp_mug(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, xy=(0.5, -0.12), noslip: int = 0):
+def grasp_mug(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, xy=(0.5, -0.12)):
     """The scene with the mug at ``xy``, ``yaw``, grasped by the first antipodal grasp IK reaches.
     Returns ``(out, sim)``: ``out`` as ``pick_and_carry`` fills it; ``sim`` (model, data, handle, step,
     T_g, T_ee_obj), or None when no grasp was reached."""
@@ -109,7 +109,6 @@ def grasp_mug(robot, yaw: float, grasp_plugin=None, elliptic: bool = True, xy=(0
     from plugins.robot import motion
 
     model, data = build_scene(robot, elliptic)
-    model.opt.noslip_iterations = noslip
     h = robot.bind(model, data)
     h.reset()
     T_obj0 = se3.trans(xy[0], xy[1], 0.0) @ se3.rot("z", yaw)

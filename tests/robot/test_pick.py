@@ -3,7 +3,7 @@ wrist 30 deg, release. The mug is held by contact and friction only."""
 import numpy as np
 import pytest
 
-from tests.robot._scene import make_robot, pick_and_carry
+from tests.robot._scene import make_robot, pick_and_carry, robot_options
 
 YAWS = [0.0, 1.3, 2.6, -0.9, -2.2]
 
@@ -36,14 +36,14 @@ def test_pick_carry_release(panda, elliptic):
         assert r["z_released"] < 0.08  # dropped when released
 
 
-def held_shift(robot, force_axis: int, noslip: int, newtons: float = 3.0, seconds: float = 2.0) -> float:
+def held_shift(robot, force_axis: int, newtons: float = 3.0, seconds: float = 2.0) -> float:
     """The mug grasped and lifted 10 cm, then pushed for ``seconds`` by a steady ``newtons`` along the
     hand's axis ``force_axis`` (1: the closing axis, 2: the approach): how far it moved in the hand (m)."""
     from plugins.robot import motion
     from tests.robot._scene import body_pose, grasp_mug
     from registry import se3
 
-    out, sim = grasp_mug(robot, 0.4, noslip=noslip)
+    out, sim = grasp_mug(robot, 0.4)
     assert sim is not None and out["touching"], out["stage"]
     model, data, h, step, T_g, T_ee_obj = sim
     assert motion.move_ee_linear(step, h, h.ee_pose(), se3.trans(z=0.1) @ T_g, duration=1.0, n_waypoints=6)
@@ -59,23 +59,16 @@ def held_shift(robot, force_axis: int, noslip: int, newtons: float = 3.0, second
 def test_a_held_mug_stays_put_under_a_steady_push(panda):
     """A steady push: 3 N (twice its weight) along the closing axis, where the hand's separately driven
     fingers, both at their force limit, are held symmetric (else the pair drifts with the mug between
-    them); 20 N (a sixth of what friction holds) along the approach, where the evaluator's no-slip
-    iterations stop the contacts' soft friction from creeping (a pitcher squeezed off its axis pushed on
-    the pads like that and crept out of them)."""
-    from plugins.sim.episode import Limits
-
-    noslip = Limits().noslip
-    along_closing = held_shift(panda, 1, noslip)
-    along_approach = held_shift(panda, 2, noslip, newtons=20.0, seconds=3.0)
-    free_pair = held_shift(make_robot("panda", gripper={**panda_gripper(), "centred": False}), 1, noslip)
-    creeping = held_shift(panda, 2, 0, newtons=20.0, seconds=3.0)
+    them); 20 N (a sixth of what friction holds) along the approach, where the pads' contact damping keeps
+    their soft friction from creeping (at 150 N s/m a pitcher squeezed off its axis pushed on the pads like
+    that and crept out of them)."""
+    gripper = dict(robot_options("panda")["gripper"])
+    along_closing = held_shift(panda, 1)
+    along_approach = held_shift(panda, 2, newtons=20.0, seconds=3.0)
+    free_pair = held_shift(make_robot("panda", gripper={**gripper, "centred": False}), 1)
+    creeping = held_shift(make_robot("panda", gripper={**gripper, "solref": [-40000, -150]}), 2, newtons=20.0,
+                          seconds=3.0)
     print(f"shift in the hand: closing {along_closing * 1e3:.2f} mm (fingers not centred: {free_pair * 1e3:.2f}), "
-          f"approach {along_approach * 1e3:.2f} mm (no-slip off: {creeping * 1e3:.2f})")
-    assert along_closing < 0.002 and along_approach < 0.0005
-    assert free_pair > 0.005 and creeping > 0.0015  # what each of the two prevents
-
-
-def panda_gripper() -> dict:
-    from tests.robot._scene import robot_options
-
-    return dict(robot_options("panda")["gripper"])
+          f"approach {along_approach * 1e3:.2f} mm (pads' damping 150: {creeping * 1e3:.2f})")
+    assert along_closing < 0.002 and along_approach < 0.001
+    assert free_pair > 0.005 and creeping > 0.002  # what each of the two prevents
