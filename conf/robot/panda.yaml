@@ -19,7 +19,8 @@ ik: {restarts: 8, iters: 150, damping: 1.0e-4, pos_tol: 0.005, rot_tol_deg: 3.0,
 gripper:
   joints: [panda_finger_joint1, panda_finger_joint2]
   couple: false           # each finger has its own actuator (the URDF's mimic equality is dropped)
-  centred: true           # ... and a joint equality keeps the two symmetric, as the real hand's geared fingers
+  centred: false          # true: a joint equality keeps the two symmetric (as the real hand's geared fingers);
+                          # a finger blocked on release then keeps the other closed too (hang's hanger left with the hand)
   open: 0.04              # per finger joint (m); opening = sum of both
   closed: 0.0             # fully closed target: grip force = min(kp * half width, force)
   kp: 2500

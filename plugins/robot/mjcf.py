@@ -147,9 +147,10 @@ def _fingers(child, o: UrdfRobotOptions, finger_joints, q_open, q_closed) -> Non
 
 def _centre(child, finger_joints) -> None:
     """Hold two separately driven fingers symmetric (finger2 = finger1), as a real hand's geared fingers
-    are: both push at their force limit on a held object, so without it the pair has no preferred place
-    along the closing axis and drifts with the object under gravity and the arm's accelerations (a tilted
-    pitcher slid 12 mm along it, then squeezed out). The actuators still press; the equality only centres."""
+    are (``gripper.centred``): both push at their force limit on a held object, so without it the pair has
+    no preferred place along the closing axis and drifts with the object under a steady sideways load.
+    The actuators still press; the equality only centres. Off by default: with it a finger blocked on
+    release keeps the other from opening, and in the rollout that cost more than the drift did."""
     import mujoco
 
     e = child.add_equality()

@@ -72,7 +72,7 @@ class GripperOptions:
     joints: tuple[str, ...] = ()  # the URDF's finger joints (none with ``add``)
     add: AddedGripper | None = None
     couple: bool = False  # one actuator + a joint equality (true) or one actuator per finger (false)
-    centred: bool = True  # with one actuator per finger, a joint equality keeps the two symmetric
+    centred: bool = False  # with one actuator per finger, a joint equality keeps the two symmetric
     open: PerJoint = 0.04  # finger joint targets (m) fully open / closed, per finger joint
     closed: PerJoint = 0.0
     kp: float = 2500.0

@@ -56,19 +56,20 @@ def held_shift(robot, force_axis: int, newtons: float = 3.0, seconds: float = 2.
     return float(np.linalg.norm((se3.inv(h.ee_pose()) @ body_pose(model, data, "mug"))[:3, 3] - start[:3, 3]))
 
 
-def test_a_held_mug_stays_put_under_a_steady_push(panda):
-    """A steady push: 3 N (twice its weight) along the closing axis, where the hand's separately driven
-    fingers, both at their force limit, are held symmetric (else the pair drifts with the mug between
-    them); 20 N (a sixth of what friction holds) along the approach, where the pads' contact damping keeps
-    their soft friction from creeping (at 150 N s/m a pitcher squeezed off its axis pushed on the pads like
-    that and crept out of them)."""
+def test_the_pads_damping_stops_creep_and_centred_fingers_stop_drift(panda):
+    """A steady 20 N along the approach (a sixth of what friction holds), on fingers held symmetric: the
+    pads' contact damping keeps their soft friction from creeping (at 150 N s/m a pitcher squeezed off
+    its axis pushed on the pads like that and crept out of them). 3 N (twice the mug's weight) along the
+    closing axis moves the pair of separately driven fingers with the mug between them, unless
+    ``gripper.centred`` holds them symmetric (off by default: see conf/robot/panda.yaml)."""
     gripper = dict(robot_options("panda")["gripper"])
-    along_closing = held_shift(panda, 1)
-    along_approach = held_shift(panda, 2, newtons=20.0, seconds=3.0)
-    free_pair = held_shift(make_robot("panda", gripper={**gripper, "centred": False}), 1)
-    creeping = held_shift(make_robot("panda", gripper={**gripper, "solref": [-40000, -150]}), 2, newtons=20.0,
-                          seconds=3.0)
-    print(f"shift in the hand: closing {along_closing * 1e3:.2f} mm (fingers not centred: {free_pair * 1e3:.2f}), "
-          f"approach {along_approach * 1e3:.2f} mm (pads' damping 150: {creeping * 1e3:.2f})")
-    assert along_closing < 0.002 and along_approach < 0.001
-    assert free_pair > 0.005 and creeping > 0.002  # what each of the two prevents
+    centred = make_robot("panda", gripper={**gripper, "centred": True})
+    damped = held_shift(centred, 2, newtons=20.0, seconds=3.0)
+    creeping = held_shift(make_robot("panda", gripper={**gripper, "centred": True, "solref": [-40000, -150]}),
+                          2, newtons=20.0, seconds=3.0)
+    drift = held_shift(panda, 1)
+    held = held_shift(centred, 1)
+    print(f"shift in the hand: approach {damped * 1e3:.2f} mm (pads' damping 150: {creeping * 1e3:.2f}), "
+          f"closing {drift * 1e3:.2f} mm (fingers centred: {held * 1e3:.2f})")
+    assert damped < 0.001 and creeping > 0.002
+    assert held < 0.002 and drift > 0.005
