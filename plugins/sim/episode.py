@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Callable
 
 import mujoco
 import numpy as np
@@ -33,7 +32,7 @@ from plugins.sim.holding import Held
 from plugins.sim.planning import PREGRASP, still_predicted
 from plugins.sim.recorder import Recorder
 from plugins.sim.observe import TrackLost, TruthObserver
-from plugins.sim.success import knocked_over, success
+from plugins.sim.success import success
 from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
@@ -97,15 +96,12 @@ def step_to_predicted(rec: Recorder, handle: RobotHandle, T_world_target: np.nda
 
 
 def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, held: Held, rec: Recorder,
-               lim: Limits, path: list[np.ndarray] | None = None) -> tuple[int, Episode | None]:
-    """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode.
-    ``path`` collects the hand's pose before each step (the way back out, for the retract)."""
+               lim: Limits) -> tuple[int, Episode | None]:
+    """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode."""
     T_world_target = seen.pose("target")
     rec.phase = "policy"
     steps, progress = 0, 0.0
-    path = [] if path is None else path
     for steps in range(1, lim.max_steps + 1):
-        path.append(handle.ee_pose())
         T_world_obj = held.pose(handle, seen)
         rel = se3.inv(T_world_target) @ T_world_obj
         pred, progress = policy.predict(rel)
@@ -119,33 +115,8 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, h
     return steps, Episode(False, "timeout", steps, {"progress": progress})
 
 
-def back_out(handle: RobotHandle, path: list[np.ndarray], collides: Callable[[np.ndarray], bool]) -> np.ndarray | None:
-    """Joint waypoints taking the opened hand out of the target's way: back along its approach as far as
-    the arm stays clear of the target (PREGRASP at most), and from there, if that was not all the way,
-    along the hand's own path of the policy phase backwards, raised by what it backed off (the way it
-    came in; under a coffee machine's top, backing up alone lifts the forearm into it, and retracing at
-    the fingers' height drags the object along). None: not even the first centimetre is clear."""
-    T_ee, q = handle.ee_pose(), handle.q()
-    qs, backed = [], 0.0
-    for d in np.arange(0.01, PREGRASP + 1e-9, 0.01):
-        q_next = handle.ik(T_ee @ se3.trans(z=-d), q, local=True)
-        if q_next is None or collides(q_next):
-            break
-        qs.append(q_next)
-        q, backed = q_next, d
-    if backed < PREGRASP - 1e-9 and qs:
-        for T in reversed(path):
-            q_next = handle.ik(T @ se3.trans(z=-backed), q, local=True)
-            if q_next is None or collides(q_next):
-                break
-            qs.append(q_next)
-            q = q_next
-    return np.array(qs) if qs else None
-
-
 def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T_ee_obj: np.ndarray,
-            rec: Recorder, lim: Limits, path: list[np.ndarray] = (),
-            collides: Callable[[np.ndarray], bool] = lambda q: False) -> None:
+            rec: Recorder, lim: Limits) -> None:
     rec.phase = "retract"
     for _ in range(int(task["dwell"] / world.model.opt.timestep)):  # let the water run out
         rec.step()
@@ -154,9 +125,9 @@ def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T
         motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_up, duration=1.0)
         motion.move_ee_linear(rec.step, handle, T_up, T_world_start @ se3.inv(T_ee_obj), duration=2.0)
     motion.actuate_gripper(rec.step, handle, close=False, duration=0.5)
-    out = back_out(handle, list(path) if task["release"] == "open" else [], collides)
-    if out is not None:
-        motion.follow(rec.step, handle, out, duration=max(0.8, 0.4 * len(out)), settle_timeout=0.2)
+    T_ee = handle.ee_pose()
+    motion.move_ee_linear(rec.step, handle, T_ee, T_ee @ se3.trans(z=-PREGRASP), duration=0.8, n_waypoints=5,
+                          settle_timeout=0.2)
     motion.move_to(rec.step, handle, handle.home_q, duration=1.0, settle_timeout=0.3)
     for _ in range(int(lim.settle_seconds / world.model.opt.timestep)):
         rec.step()
@@ -180,21 +151,16 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
                                           policy_seed)
         if failed:
             return with_track_error(failed, seen)
-        path: list[np.ndarray] = []
-        steps, failed = manipulate(seen, handle, policy, held, rec, lim, path)
+        steps, failed = manipulate(seen, handle, policy, held, rec, lim)
         if failed:
             failed.final_error.update(held.stats())
             return with_track_error(failed, seen)
     except TrackLost as e:
         log.info("track lost: %s", e)
         return with_track_error(Episode(False, "track_lost", 0, {}), seen)
-    seen_target = [(meshes[prompts.target], seen.pose("target"))]  # what the arm keeps clear of
-    ignore = [world.body_id("grasp"), world.body_id("target")]
-    retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim, path,
-            lambda q: handle.arm_collides(q, ignore, seen_target))
+    retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim)
     ok, err = success(task, world)
-    cause = "" if ok else "target_knocked" if knocked_over(err) else "predicate_missed"
-    return with_track_error(Episode(ok, cause, steps, {**err, **held.stats()}), seen)
+    return with_track_error(Episode(ok, "" if ok else "predicate_missed", steps, {**err, **held.stats()}), seen)
 
 
 def with_track_error(ep: Episode, seen) -> Episode:
