@@ -202,7 +202,7 @@ class GripperSpec:
 @dataclass
 class Episode:
     success: bool
-    cause: str  # "" on success, else grasp_failed | slip | ik_unreachable | timeout | predicate_missed
+    cause: str  # "" on success, else grasp_failed | slip | ik_unreachable | timeout | predicate_missed | target_knocked | track_lost
     steps: int
     final_error: dict[str, float] = field(default_factory=dict)
 

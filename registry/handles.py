@@ -82,7 +82,9 @@ class RobotHandle(ABC):
         """Whether the fingers (every one of them) are in contact with body ``body_id`` now."""
 
     @abstractmethod
-    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = ()) -> bool:
+    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = (), obstacles: Sequence = ()) -> bool:
         """Whether the arm set kinematically at ``q`` would penetrate anything that is not the robot:
         any robot body but the fingers against any other body not in ``ignore_bodies`` (the table, the
-        target, ...). The simulation state is left as it was."""
+        target, ...), or against one of ``obstacles``, ``(Mesh, T_world_mesh)`` pairs: what the robot
+        perceives in place of a body it ignores (the reconstructed target at its tracked pose). The
+        simulation state is left as it was."""

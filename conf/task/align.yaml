@@ -14,6 +14,7 @@ target:
   type: mug
   color: blue
   dims: {radius: 0.032, height: 0.09, wall: 0.006, handle: 0.035}
+  mass: 0.3                  # kg, a ceramic mug (the rollout's target is a free body)
   pose: {xyz: [0.60, 0.15, 0.0], yaw: 1.5707963}   # handle towards +y
 scenes:
   region: {x: [0.38, 0.62], y: [-0.30, -0.08], yaw: [-3.14159265, 3.14159265]}

@@ -17,6 +17,7 @@ target:
   type: rack
   color: white
   dims: {height: 0.40, rail: 0.20, bar: 0.012, post: 0.025, base: [0.12, 0.16, 0.012]}
+  mass: 2.0                  # kg, a weighted base (the rollout's target is a free body)
   pose: {xyz: [0.64, 0.12, 0.0], yaw: 3.14159265}   # the rail's open end points at the robot
 scenes:
   # lying flat, the hook pointing left (+y, within 35 deg)

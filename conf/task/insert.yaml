@@ -14,6 +14,7 @@ target:
   type: shelf
   color: red
   dims: {depth: 0.14, height: 0.06, slot: 0.07, board: 0.012, slots: 3}   # lower than the book: the hand holds it above
+  mass: 3.0                  # kg, a wooden shelf (the rollout's target is a free body)
   pose: {xyz: [0.62, 0.16, 0.0], yaw: 3.14159265}   # open front faces the robot (-x)
 scenes:
   # the book is symmetric end for end: a start within 90 deg of its slotted direction (world yaw pi; the hand never turns

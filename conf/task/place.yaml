@@ -16,6 +16,7 @@ target:
   type: coffee_machine
   color: blue
   dims: {base: [0.18, 0.16, 0.015], column: 0.05, height: 0.30, overhang: 0.12, nozzle: 0.24}
+  mass: 3.0                  # kg, a coffee machine (the rollout's target is a free body)
   pose: {xyz: [0.62, 0.18, 0.0], yaw: 3.14159265}   # open front faces the robot (-x)
 scenes:
   # initial poses of the grasped object, sampled uniformly; demo and held-out scenes use disjoint seeds

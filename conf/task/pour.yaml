@@ -15,6 +15,7 @@ target:
   type: teacup
   color: orange
   dims: {radius: 0.045, height: 0.06, wall: 0.005, handle: 0.025}
+  mass: 0.2                  # kg, a teacup (the rollout's target is a free body)
   pose: {xyz: [0.62, 0.12, 0.0], yaw: 3.14159265}   # +x of the cup's frame faces the robot
 particles: {count: 12, radius: 0.007, mass: 0.002, friction: 0.1, damping: 0.01, color: [0.55, 0.8, 1.0]}
 scenes:

@@ -13,6 +13,7 @@ target:
   type: bowl
   color: blue
   dims: {radius: 0.08, bottom: 0.05, height: 0.05, wall: 0.006}
+  mass: 0.3                  # kg, a ceramic bowl (the rollout's target is a free body)
   pose: {xyz: [0.60, 0.15, 0.0], yaw: 3.14159265}   # +x of its frame faces the robot, as in the other tasks: the transport arrives from the front
 scenes:
   region: {x: [0.38, 0.60], y: [-0.30, -0.10], yaw: [-3.14159265, 3.14159265]}

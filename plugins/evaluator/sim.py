@@ -52,7 +52,7 @@ class SimEvaluator(EvaluatorPlugin):
 
             def observer(world):
                 return CameraObserver(world, meshes, prompts, segmenter, tracker)
-        world = SimWorld(task, robot=robot, particles=True)
+        world = SimWorld(task, robot=robot, particles=True, free_target=True)
         handle = robot.bind(world.model, world.data)
         starts = sample_scenes(task, episodes, held_out=True, seed=seed)
         indices = list(range(episodes)) if only is None else list(only)

@@ -100,9 +100,7 @@ def _fingers(child, o: UrdfRobotOptions, finger_joints, q_open, q_closed) -> Non
     if g.couple:
         slaved = {e.name1 for e in joint_eqs}
         if len(finger_joints) == 2 and not slaved:
-            e = child.add_equality()
-            e.type = mujoco.mjtEq.mjEQ_JOINT
-            e.name1, e.name2 = finger_joints[1], finger_joints[0]
+            _centre(child, finger_joints)
             slaved = {finger_joints[1]}
     else:
         for e in joint_eqs:

@@ -140,6 +140,7 @@ class UrdfRobotHandle(RobotHandle):
         self.T_world_base = T_world_root @ se3.inv(robot.kin.frame_pose(robot.root_link))
         self.T_base_world = se3.inv(self.T_world_base)
         self._closed = False
+        self._shapes = None  # the arm's geoms for checks against perceived meshes, built on first use
 
     # -- state
     def reset(self, q: np.ndarray | None = None) -> None:
@@ -199,6 +200,8 @@ class UrdfRobotHandle(RobotHandle):
         """Whether both fingers touch body ``body_id`` (a contact check for grasp/slip detection)."""
         return contacts.fingers_touch(self.model, self.data, self.finger_bodies, body_id)
 
-    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = ()) -> bool:
+    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = (), obstacles: Sequence = ()) -> bool:
+        if obstacles and self._shapes is None:
+            self._shapes = contacts.ArmShapes(self.model, self.robot_bodies, self.finger_bodies)
         return contacts.arm_collides(self.model, self.data, self.qadr, np.asarray(q, float),
-                                     self.robot_bodies, self.finger_bodies, ignore_bodies)
+                                     self.robot_bodies, self.finger_bodies, ignore_bodies, obstacles, self._shapes)

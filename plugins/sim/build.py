@@ -60,9 +60,10 @@ def _options_and_visual(spec: mujoco.MjSpec, width: int, height: int) -> None:
 
 
 def build_spec(task: dict, T_world_cam: np.ndarray, fovy: float, width: int, height: int,
-               n_particles: int = 0, baseline: float = 0.12) -> mujoco.MjSpec:
+               n_particles: int = 0, baseline: float = 0.12, free_target: bool = False) -> mujoco.MjSpec:
     """The scene of a loaded task (plugins.sim.task.load_task) with its camera at ``T_world_cam``
-    (OpenCV) and the right camera ``baseline`` along its x."""
+    (OpenCV) and the right camera ``baseline`` along its x. The target is a mocap body (the videos move
+    it at will), or with ``free_target`` a free body of its mass (the rollout: a push moves it)."""
     spec = mujoco.MjSpec()
     spec.modelname = f"marionette_{task['name']}"
     _options_and_visual(spec, width, height)
@@ -83,8 +84,11 @@ def build_spec(task: dict, T_world_cam: np.ndarray, fovy: float, width: int, hei
 
     tgt = task["target"]
     p, q = se3.T_to_mj(target_pose(task))
-    tb = wb.add_body(name="target", pos=p, quat=q, mocap=True)
-    add_object(spec, tb, tgt, "target", friction=float(tgt["friction"]), condim=4)
+    tb = wb.add_body(name="target", pos=p, quat=q, mocap=not free_target)
+    if free_target:
+        tb.add_freejoint(name="target_free")
+    add_object(spec, tb, tgt, "target", mass=float(tgt["mass"]) if free_target else None,
+               friction=float(tgt["friction"]), condim=4)
 
     g = task["grasp"]
     gb = wb.add_body(name="grasp", pos=[0.5, -0.15, 0.0])

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Callable
 
 import mujoco
 import numpy as np
@@ -32,7 +33,7 @@ from plugins.sim.holding import Held
 from plugins.sim.planning import PREGRASP, still_predicted
 from plugins.sim.recorder import Recorder
 from plugins.sim.observe import TrackLost, TruthObserver
-from plugins.sim.success import success
+from plugins.sim.success import knocked_over, success
 from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
@@ -96,12 +97,15 @@ def step_to_predicted(rec: Recorder, handle: RobotHandle, T_world_target: np.nda
 
 
 def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, held: Held, rec: Recorder,
-               lim: Limits) -> tuple[int, Episode | None]:
-    """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode."""
+               lim: Limits, path: list[np.ndarray] | None = None) -> tuple[int, Episode | None]:
+    """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode.
+    ``path`` collects the hand's pose before each step (the way back out, for the retract)."""
     T_world_target = seen.pose("target")
     rec.phase = "policy"
     steps, progress = 0, 0.0
+    path = [] if path is None else path
     for steps in range(1, lim.max_steps + 1):
+        path.append(handle.ee_pose())
         T_world_obj = held.pose(handle, seen)
         rel = se3.inv(T_world_target) @ T_world_obj
         pred, progress = policy.predict(rel)
@@ -115,8 +119,66 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, h
     return steps, Episode(False, "timeout", steps, {"progress": progress})
 
 
+def back_out(handle: RobotHandle, path: list[np.ndarray], collides: Callable[[np.ndarray], bool]) -> np.ndarray | None:
+    """Joint waypoints taking the opened hand out of the target's way: back along its approach as far as
+    the arm stays clear of the target (PREGRASP at most); where that stops short (under a coffee machine's
+    top the hand meets it), out the way it came in, at the height it reached (the policy phase's hand path
+    backwards, each pose lifted to that height: lower, the open fingers drag the object along), until the
+    rest of the way back along the approach and the move home from there are clear. None: no waypoint."""
+    q, T_ee = handle.q(), handle.ee_pose()
+    qs, q, backed = _along_approach(handle, T_ee, q, PREGRASP, collides)
+    if backed >= PREGRASP - 1e-9 and _clear_way(q, handle.home_q, collides):
+        return np.array(qs)
+    reached = float(handle.fk(q)[2, 3])
+    for T in reversed(path):
+        q_next, T_at = _lifted_clear(handle, T, reached, q, collides)
+        if q_next is None:
+            break
+        qs.append(q_next)
+        q = q_next
+        up, q_up, d = _along_approach(handle, T_at, q, PREGRASP, collides, step=0.02)
+        if d >= PREGRASP - 1e-9 and _clear_way(q_up, handle.home_q, collides):
+            return np.array(qs + up)
+    return np.array(qs) if qs else None
+
+
+def _clear_way(q0: np.ndarray, q1: np.ndarray, collides: Callable[[np.ndarray], bool], n: int = 8) -> bool:
+    """Whether the joint-space line from ``q0`` to ``q1`` (the move home) is clear at ``n`` points."""
+    return not any(collides(q0 + s * (q1 - q0)) for s in np.linspace(0.0, 1.0, n + 1)[1:])
+
+
+def _lifted_clear(handle: RobotHandle, T: np.ndarray, height: float, q: np.ndarray,
+                  collides: Callable[[np.ndarray], bool], step: float = 0.01):
+    """``(q, pose)``: pose ``T`` of the hand's path lifted as near ``height`` as the arm is clear (a step
+    below it first: the height was the last clear one where the hand rose, over other ground), else at its
+    own height unchecked, where the hand has already been; ``(None, None)`` when unreachable."""
+    for z in np.arange(height - step, T[2, 3], -step):
+        T_at = np.array(T, dtype=float, copy=True)
+        T_at[2, 3] = z
+        q_at = handle.ik(T_at, q, local=True)
+        if q_at is not None and not collides(q_at):
+            return q_at, T_at
+    q_at = handle.ik(T, q, local=True)
+    return (q_at, np.asarray(T, float)) if q_at is not None else (None, None)
+
+
+def _along_approach(handle: RobotHandle, T_ee: np.ndarray, q: np.ndarray, distance: float,
+                    collides: Callable[[np.ndarray], bool], step: float = 0.01):
+    """``(waypoints, last q, distance reached)`` backing the hand from ``T_ee`` along its approach in
+    ``step``s, up to ``distance``, as long as each waypoint is reachable and clear."""
+    qs, reached = [], 0.0
+    for d in np.arange(step, distance + 1e-9, step):
+        q_next = handle.ik(T_ee @ se3.trans(z=-d), q, local=True)
+        if q_next is None or collides(q_next):
+            break
+        qs.append(q_next)
+        q, reached = q_next, float(d)
+    return qs, q, reached
+
+
 def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T_ee_obj: np.ndarray,
-            rec: Recorder, lim: Limits) -> None:
+            rec: Recorder, lim: Limits, path: list[np.ndarray] = (),
+            collides: Callable[[np.ndarray], bool] = lambda q: False) -> None:
     rec.phase = "retract"
     for _ in range(int(task["dwell"] / world.model.opt.timestep)):  # let the water run out
         rec.step()
@@ -125,9 +187,9 @@ def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T
         motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_up, duration=1.0)
         motion.move_ee_linear(rec.step, handle, T_up, T_world_start @ se3.inv(T_ee_obj), duration=2.0)
     motion.actuate_gripper(rec.step, handle, close=False, duration=0.5)
-    T_ee = handle.ee_pose()
-    motion.move_ee_linear(rec.step, handle, T_ee, T_ee @ se3.trans(z=-PREGRASP), duration=0.8, n_waypoints=5,
-                          settle_timeout=0.2)
+    out = back_out(handle, list(path) if task["release"] == "open" else [], collides)
+    if out is not None:
+        motion.follow(rec.step, handle, out, duration=max(0.8, 0.4 * len(out)), settle_timeout=0.2)
     motion.move_to(rec.step, handle, handle.home_q, duration=1.0, settle_timeout=0.3)
     for _ in range(int(lim.settle_seconds / world.model.opt.timestep)):
         rec.step()
@@ -151,16 +213,21 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
                                           policy_seed)
         if failed:
             return with_track_error(failed, seen)
-        steps, failed = manipulate(seen, handle, policy, held, rec, lim)
+        path: list[np.ndarray] = []
+        steps, failed = manipulate(seen, handle, policy, held, rec, lim, path)
         if failed:
             failed.final_error.update(held.stats())
             return with_track_error(failed, seen)
     except TrackLost as e:
         log.info("track lost: %s", e)
         return with_track_error(Episode(False, "track_lost", 0, {}), seen)
-    retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim)
+    seen_target = [(meshes[prompts.target], seen.pose("target"))]  # what the arm keeps clear of
+    ignore = [world.body_id("grasp"), world.body_id("target")]
+    retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim, path,
+            lambda q: handle.arm_collides(q, ignore, seen_target))
     ok, err = success(task, world)
-    return with_track_error(Episode(ok, "" if ok else "predicate_missed", steps, {**err, **held.stats()}), seen)
+    cause = "" if ok else "target_knocked" if knocked_over(err) else "predicate_missed"
+    return with_track_error(Episode(ok, cause, steps, {**err, **held.stats()}), seen)
 
 
 def with_track_error(ep: Episode, seen) -> Episode:

@@ -97,9 +97,11 @@ def attempt_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: Polic
     if not grasps:
         return None, Episode(False, "grasp_failed", 0, {"grasps": 0.0}), None, T_world_obj
     path_world = np.stack([T_world_target @ T for T in plan])
-    grasp_body = world.body_id("grasp")
+    grasp_body, target_body = world.body_id("grasp"), world.body_id("target")
+    seen_target = [(meshes[prompts.target], T_world_target)]  # the arm avoids the target it perceives
     chosen = choose_grasp(handle, grasps, T_world_obj, path_world,
-                          avoid=lambda q: handle.arm_collides(q, [grasp_body]), pass_over=lim.pass_over)
+                          avoid=lambda q: handle.arm_collides(q, [grasp_body, target_body], seen_target),
+                          pass_over=lim.pass_over)
     if chosen is None:
         return None, Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))}), None, T_world_obj
     g, q_pre, _ = chosen

@@ -68,7 +68,8 @@ class Grasped:
 
 @dataclass(frozen=True)
 class Target:
-    """The object the task is relative to (fixed: a mocap body)."""
+    """The object the task is relative to: fixed in the videos (a mocap body the video model's failures
+    may move), a free body of ``mass`` in the rollout, where a push can shift it or knock it over."""
 
     name: str
     type: str
@@ -76,10 +77,12 @@ class Target:
     color: Colour = "gray"
     dims: dict = field(default_factory=dict)
     friction: float = 1.0
+    mass: float = 1.0  # kg
 
     def __post_init__(self):
         _object(self.type, self.color)
         check(self.friction > 0, "friction", f"must be > 0, got {self.friction}")
+        check(self.mass > 0, "mass", f"must be > 0, got {self.mass}")
 
 
 @dataclass(frozen=True)

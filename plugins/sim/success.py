@@ -4,12 +4,19 @@ from __future__ import annotations
 import numpy as np
 
 from plugins.sim.vessels import inside
-from plugins.sim.task import POSE_TOLERANCES, goal_pose, load_task
+from plugins.sim.task import POSE_TOLERANCES, goal_pose, load_task, target_pose
 from registry import se3
 
 
 def _within(value: float, tol: float | None) -> bool:
     return tol is None or value <= float(tol)
+
+
+TARGET_UPRIGHT_DEG = 10.0  # a target tilted further than this from how it stood has been knocked over
+
+
+def knocked_over(err: dict[str, float]) -> bool:
+    return err.get("target_tilt_deg", 0.0) > TARGET_UPRIGHT_DEG
 
 
 def success(task: dict, world, settle: float = 0.0) -> tuple[bool, dict[str, float]]:
@@ -20,7 +27,8 @@ def success(task: dict, world, settle: float = 0.0) -> tuple[bool, dict[str, flo
     place: the bottom rests on the base), upright within ``tilt_tol_deg`` (angle between the object's and
     the goal's z axes), yaw within ``yaw_tol_deg``; and the object nearly still (``max_speed``,
     ``max_ang_speed``: resting, not falling). Particle check (``particles_inside``): at least that
-    fraction of the particles lies in the target's cavity (pour). The task is loaded (plugins.sim.task):
+    fraction of the particles lies in the target's cavity (pour). The target must stand within
+    ``TARGET_UPRIGHT_DEG`` of how it was set out (``target_tilt_deg``; ``target_shift_m`` is recorded). The task is loaded (plugins.sim.task):
     a misspelt or missing tolerance is an error, never a check skipped."""
     task = load_task(task)
     if settle > 0:
@@ -41,6 +49,11 @@ def success(task: dict, world, settle: float = 0.0) -> tuple[bool, dict[str, flo
         ok = (_within(err["xy_err"], tol["xy_tol"]) and _within(err["z_err"], tol["z_tol"])
               and _within(tilt, tol["tilt_tol_deg"]) and _within(yaw, tol["yaw_tol_deg"])
               and _within(v, tol["max_speed"]) and _within(w, tol["max_ang_speed"]))
+    # the target as it was set out (a push in the rollout can move it): knocked over, the task has failed
+    T_moved = se3.inv(target_pose(task)) @ world.pose("target")
+    err["target_shift_m"] = float(np.linalg.norm(T_moved[:2, 3]))
+    err["target_tilt_deg"] = float(np.degrees(np.arccos(np.clip(T_moved[2, 2], -1.0, 1.0))))
+    ok = ok and not knocked_over(err)
     if tol["particles_inside"] is not None:
         if not world.n_particles:
             raise ValueError(f"task '{task['name']}': success.particles_inside needs a world built with "

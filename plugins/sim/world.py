@@ -2,7 +2,8 @@
 renderer.
 
 World frame: table top at z = 0, robot base at the origin, x away from the robot, z up. The target is
-fixed (a mocap body, so a drifting target can still be shown); the grasped object is on a free joint.
+a mocap body (so a drifting target can still be shown) or, with ``free_target`` (the rollout), on a free
+joint like the grasped object.
 The camera is handed out in the OpenCV convention (plugins/sim/camera.py).
 
 Rendering is lazy (one ``mujoco.Renderer`` per world) and runs under ``render.GL_LOCK``, so worlds may
@@ -35,7 +36,7 @@ class SimWorld:
     """
 
     def __init__(self, task: dict, robot=None, T_world_base: np.ndarray = np.eye(4), height: int = 480,
-                 width: int = 640, particles: bool = False):
+                 width: int = 640, particles: bool = False, free_target: bool = False):
         self.task = task = load_task(task, require_success=False)
         # the pour task's water (plugins/sim/particles.py): built for evaluation only
         self.n_particles = int(task["particles"]["count"]) if particles else 0
@@ -45,7 +46,8 @@ class SimWorld:
         cam = task["camera"]
         self.fovy = float(cam["fovy"])
         self.T_world_cam = look_at(cam["pos"], cam["lookat"])
-        self.spec = build_spec(task, self.T_world_cam, self.fovy, self.width, self.height, self.n_particles)
+        self.spec = build_spec(task, self.T_world_cam, self.fovy, self.width, self.height, self.n_particles,
+                               free_target=free_target)
         scene_bodies = {b.name for b in self.spec.bodies}
         if robot is not None:
             robot.attach(self.spec, np.asarray(T_world_base, dtype=float))
@@ -57,10 +59,13 @@ class SimWorld:
         self._bid = {r: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, r) for r in ("grasp", "target")}
         self._cam_right_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "zed_right")
         self._cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "zed")
-        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "grasp_free")
-        self._qadr = int(m.jnt_qposadr[jid])
-        self._vadr = int(m.jnt_dofadr[jid])
-        self._mocap = int(m.body_mocapid[self._bid["target"]])
+        self._free = {}  # role -> (qpos address, dof address) of its free joint
+        for role in ("grasp", "target"):
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{role}_free")
+            if jid >= 0:
+                self._free[role] = (int(m.jnt_qposadr[jid]), int(m.jnt_dofadr[jid]))
+        self._qadr, self._vadr = self._free["grasp"]
+        self._mocap = int(m.body_mocapid[self._bid["target"]])  # -1 when the target is free
         self._particle_qadr, self._particle_dofs = joint_addresses(m, self.n_particles)
         self._renderer: mujoco.Renderer | None = None
         mujoco.mj_forward(m, self.data)
@@ -86,10 +91,12 @@ class SimWorld:
     def set_pose(self, name: str, T_world_obj: np.ndarray) -> None:
         """Teleport an object (the grasped one comes to rest: zero velocity) and update kinematics."""
         p, q = se3.T_to_mj(np.asarray(T_world_obj, dtype=float))
-        if self.role(name) == "grasp":
-            self.data.qpos[self._qadr:self._qadr + 3] = p
-            self.data.qpos[self._qadr + 3:self._qadr + 7] = q
-            self.data.qvel[self._vadr:self._vadr + 6] = 0.0
+        role = self.role(name)
+        if role in self._free:
+            qa, va = self._free[role]
+            self.data.qpos[qa:qa + 3] = p
+            self.data.qpos[qa + 3:qa + 7] = q
+            self.data.qvel[va:va + 6] = 0.0
         else:
             self.data.mocap_pos[self._mocap] = p
             self.data.mocap_quat[self._mocap] = q
@@ -97,15 +104,19 @@ class SimWorld:
 
     def pose(self, name: str) -> np.ndarray:
         role = self.role(name)
-        if role == "grasp":
-            q = self.data.qpos[self._qadr:self._qadr + 7]
+        if role in self._free:
+            qa, _ = self._free[role]
+            q = self.data.qpos[qa:qa + 7]
             return se3.mj_to_T(q[:3], q[3:])
         return se3.mj_to_T(self.data.mocap_pos[self._mocap], self.data.mocap_quat[self._mocap])
 
     def velocity(self, name: str = "grasp") -> tuple[float, float]:
         """Linear (m/s) and angular (rad/s) speed of the grasped object."""
-        self.role(name)
-        v = self.data.qvel[self._vadr:self._vadr + 6]
+        role = self.role(name)
+        if role not in self._free:
+            return 0.0, 0.0  # a mocap target moves only when set
+        va = self._free[role][1]
+        v = self.data.qvel[va:va + 6]
         return float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
 
     def step(self, n: int = 1) -> None:

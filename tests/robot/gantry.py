@@ -181,6 +181,6 @@ class GantryHandle(RobotHandle):
     def touching(self, body_id: int) -> bool:
         return contacts.fingers_touch(self.model, self.data, self.finger_bodies, body_id)
 
-    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = ()) -> bool:
+    def arm_collides(self, q: np.ndarray, ignore_bodies: Sequence[int] = (), obstacles: Sequence = ()) -> bool:
         return contacts.arm_collides(self.model, self.data, self.qadr, np.asarray(q, float), self.bodies,
-                                     self.finger_bodies, ignore_bodies)
+                                     self.finger_bodies, ignore_bodies, obstacles)

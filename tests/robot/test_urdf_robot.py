@@ -211,3 +211,23 @@ def test_arm_collides(sim):
     # the robot's bodies: the ones under its root body (as the evaluation loop used to collect them)
     root = model.body_rootid[h.root_body]
     assert h.robot_bodies == set(np.nonzero(model.body_rootid == root)[0].tolist())
+
+
+def test_arm_collides_with_a_perceived_mesh(sim):
+    """A reconstructed obstacle (a triangle mesh at a perceived pose) is checked like a body: a 6 cm box
+    around the hand is hit, the same box 40 cm away is not, and the state is left as it was."""
+    import trimesh
+
+    from registry.artifacts import Mesh
+
+    model, data, h = sim
+    down = se3.rot("x", np.pi)
+    q = h.ik(se3.trans(0.45, 0.2, 0.3) @ down, h.home_q)
+    box = trimesh.creation.box([0.06, 0.06, 0.06])
+    seen = Mesh("seen box", box.vertices, box.faces)
+    T_hand = h.fk(q) @ se3.trans(z=-0.06)  # the hand's body, behind the grasp point
+    qpos = data.qpos.copy()
+    assert not h.arm_collides(q, [])
+    assert h.arm_collides(q, [], [(seen, T_hand)])
+    assert not h.arm_collides(q, [], [(seen, se3.trans(0.0, 0.4, 0.0) @ T_hand)])
+    assert np.array_equal(data.qpos, qpos)

@@ -17,7 +17,7 @@ from registry import se3  # noqa: E402
 from registry.artifacts import Prompts  # noqa: E402
 from registry.contracts import GraspPlugin, PolicyRunner  # noqa: E402
 
-CAUSES = {"grasp_failed", "ik_unreachable", "slip", "timeout", "predicate_missed"}
+CAUSES = {"grasp_failed", "ik_unreachable", "slip", "timeout", "predicate_missed", "target_knocked", "track_lost"}
 HORIZON = 4
 
 
