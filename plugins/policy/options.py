@@ -34,7 +34,7 @@ class SpotOptions:
     lr: float = 1.0e-4                  # AdamW
     betas: tuple[float, float] = (0.95, 0.999)
     weight_decay: float = 1.0e-6
-    batch_size: int = 128
+    batch_size: int = 48
     warmup_steps: int = 500             # cosine schedule with warm-up
     train_steps: int = 1000
     ema_power: float = 0.75             # EMA with warm-up, used for inference

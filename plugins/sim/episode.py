@@ -9,8 +9,10 @@
                          ``progress_done``. Held, the object's pose is the hand's times the grasp,
                          re-measured when the camera sees it has moved in the fingers
                          (``plugins/sim/holding.py``)
-    retract and reset  : release (or return the object), back off along the approach, go home, settle;
-                         then the task's physical success predicate on the simulator state
+    retract and reset  : release (or return the object), back off along the approach, or out the way
+                         the hand came in where the target is in the way (``back_out``), go home,
+                         settle; then the task's physical success predicate on the simulator state, which
+                         fails a target knocked over (the rollout's target is a free body)
 
 Only the robot's handle is robot-specific; it is used through its contract alone.
 Object poses come from an observer (``plugins/sim/observe.py``: the camera with the configured segmenter
@@ -33,7 +35,7 @@ from plugins.sim.holding import Held
 from plugins.sim.planning import PREGRASP, still_predicted
 from plugins.sim.recorder import Recorder
 from plugins.sim.observe import TrackLost, TruthObserver
-from plugins.sim.success import knocked_over, success
+from plugins.sim.success import knocked_over, success, target_moved
 from registry import se3
 from registry.artifacts import Episode, Mesh, Prompts
 from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
@@ -212,26 +214,28 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
         held, failed = approach_and_grasp(world, seen, handle, policy, grasp, meshes, prompts, rec, lim,
                                           policy_seed)
         if failed:
-            return with_track_error(failed, seen)
+            return finished(failed, seen, world, task)
         path: list[np.ndarray] = []
         steps, failed = manipulate(seen, handle, policy, held, rec, lim, path)
         if failed:
             failed.final_error.update(held.stats())
-            return with_track_error(failed, seen)
+            return finished(failed, seen, world, task)
     except TrackLost as e:
         log.info("track lost: %s", e)
-        return with_track_error(Episode(False, "track_lost", 0, {}), seen)
+        return finished(Episode(False, "track_lost", 0, {}), seen, world, task)
     seen_target = [(meshes[prompts.target], seen.pose("target"))]  # what the arm keeps clear of
     ignore = [world.body_id("grasp"), world.body_id("target")]
     retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim, path,
             lambda q: handle.arm_collides(q, ignore, seen_target))
     ok, err = success(task, world)
     cause = "" if ok else "target_knocked" if knocked_over(err) else "predicate_missed"
-    return with_track_error(Episode(ok, cause, steps, {**err, **held.stats()}), seen)
+    return finished(Episode(ok, cause, steps, {**err, **held.stats()}), seen, world, task)
 
 
-def with_track_error(ep: Episode, seen) -> Episode:
-    """The episode with the observer's mean position error (m) against the truth, where it has one."""
+def finished(ep: Episode, seen, world, task: dict) -> Episode:
+    """The episode with the observer's mean position error (m) against the truth, where it has one, and
+    how far the target was moved (also when the episode failed before the predicate)."""
+    ep.final_error.update(target_moved(task, world))
     if getattr(seen, "errors", None):
         ep.final_error["track_err_m"] = float(np.mean(seen.errors))
     return ep

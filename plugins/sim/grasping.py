@@ -105,6 +105,8 @@ def attempt_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: Polic
     if chosen is None:
         return None, Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))}), None, T_world_obj
     g, q_pre, _ = chosen
+    log.info("grasp %d of %d: width %.3f m, approach %s", next(i for i, x in enumerate(grasps) if x is g) + 1,
+             len(grasps), g.width, np.round(T_world_obj[:3, :3] @ g.T_obj_ee[:3, 2], 2))
     rec.phase = "approach"
     motion.move_to(rec.step, handle, q_pre, duration=1.0, settle_timeout=0.5)
     try:

@@ -19,6 +19,14 @@ def knocked_over(err: dict[str, float]) -> bool:
     return err.get("target_tilt_deg", 0.0) > TARGET_UPRIGHT_DEG
 
 
+def target_moved(task: dict, world) -> dict[str, float]:
+    """How far the target is from where it was set out (a push in the rollout can move it): its shift on
+    the table (m) and its tilt (deg)."""
+    T_moved = se3.inv(target_pose(task)) @ world.pose("target")
+    return {"target_shift_m": float(np.linalg.norm(T_moved[:2, 3])),
+            "target_tilt_deg": float(np.degrees(np.arccos(np.clip(T_moved[2, 2], -1.0, 1.0))))}
+
+
 def success(task: dict, world, settle: float = 0.0) -> tuple[bool, dict[str, float]]:
     """Physical predicate on ``world`` (a ``SimWorld``; settle first, or pass ``settle`` seconds).
 
@@ -49,10 +57,7 @@ def success(task: dict, world, settle: float = 0.0) -> tuple[bool, dict[str, flo
         ok = (_within(err["xy_err"], tol["xy_tol"]) and _within(err["z_err"], tol["z_tol"])
               and _within(tilt, tol["tilt_tol_deg"]) and _within(yaw, tol["yaw_tol_deg"])
               and _within(v, tol["max_speed"]) and _within(w, tol["max_ang_speed"]))
-    # the target as it was set out (a push in the rollout can move it): knocked over, the task has failed
-    T_moved = se3.inv(target_pose(task)) @ world.pose("target")
-    err["target_shift_m"] = float(np.linalg.norm(T_moved[:2, 3]))
-    err["target_tilt_deg"] = float(np.degrees(np.arccos(np.clip(T_moved[2, 2], -1.0, 1.0))))
+    err.update(target_moved(task, world))  # knocked over, the task has failed
     ok = ok and not knocked_over(err)
     if tol["particles_inside"] is not None:
         if not world.n_particles:

@@ -233,7 +233,9 @@ def test_cause_grasp_failed_without_grasps(place):
     pol = KeyframePolicy(task)
     ep = run(task, meshes, prompts, pol, NoGrasps())
     assert (ep.success, ep.cause, ep.steps) == (False, "grasp_failed", 0)
+    moved = {k: ep.final_error.pop(k) for k in ("target_shift_m", "target_tilt_deg")}  # every episode says it
     assert ep.final_error == {"grasps": 0.0, "grasp_attempts": 1.0}
+    assert moved["target_shift_m"] < 1e-3 and moved["target_tilt_deg"] < 0.5  # nothing touched the target
 
 
 def test_cause_ik_unreachable_when_sent_out_of_reach(place, grasp):

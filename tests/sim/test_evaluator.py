@@ -49,6 +49,9 @@ def test_gantry_places_the_mug_with_an_oracle_policy(place, grasp):
     tol = task["success"]
     assert ep.final_error["xy_err"] < tol["xy_tol"] and ep.final_error["z_err"] < tol["z_tol"]
     assert ep.final_error["tilt_deg"] < tol["tilt_tol_deg"]
+    # the coffee machine is a free body: the hand backed out from under its top without moving it
+    # (backing straight up and going home pushed it 32 cm)
+    assert ep.final_error["target_shift_m"] < 0.003 and ep.final_error["target_tilt_deg"] < 0.5, ep
     assert episodes_of(pol.seeds) == [episode_seed(0, 0)]
 
 

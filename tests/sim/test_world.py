@@ -191,3 +191,38 @@ def test_the_stereo_baseline_moves_the_right_camera(world):
     a, b = world.render_stereo(0.12), world.render_stereo(0.2)
     assert np.array_equal(a.left, b.left)
     assert np.abs(a.right.astype(int) - b.right.astype(int)).mean() > 1.0
+
+
+@pytest.mark.parametrize("name", ["align", "hang", "insert", "place", "pour", "stack"])
+def test_a_free_target_stands_still_where_it_was_set_out(name):
+    """The rollout's target is a free body of its mass: at rest it neither slides nor tips."""
+    import yaml
+
+    from tests.sim.conftest import ROOT
+
+    task = yaml.safe_load((ROOT / "conf" / "task" / f"{name}.yaml").read_text())
+    w = SimWorld(task, free_target=True)
+    T0 = w.pose("target")
+    w.settle(2.0)
+    T1 = w.pose("target")
+    assert np.linalg.norm(T1[:2, 3] - T0[:2, 3]) < 1e-3 and tilt_deg(se3.inv(T0) @ T1) < 0.5
+    assert w.model.body_mass[w.body_id("target")] == pytest.approx(task["target"]["mass"])
+    w.close()
+
+
+def test_a_knocked_over_target_fails_the_predicate(task):
+    """The mug on its goal, the coffee machine tipped 30 deg with it: the pose check alone (relative to
+    the target) would pass; the target's own tilt fails it."""
+    from plugins.sim.success import knocked_over
+
+    w = SimWorld(task, free_target=True)
+    T_goal = target_pose(task) @ goal_pose(task)
+    w.set_pose("grasp", se3.trans(z=0.002) @ T_goal)
+    ok, err = success(task, w, settle=0.5)
+    assert ok and err["target_tilt_deg"] < 1.0, err
+    tipped = target_pose(task) @ se3.rot("y", np.radians(30.0))
+    w.set_pose("target", tipped)
+    w.set_pose("grasp", tipped @ goal_pose(task) @ se3.trans(z=0.002))
+    ok, err = success(task, w)
+    assert not ok and knocked_over(err) and err["target_tilt_deg"] == pytest.approx(30.0, abs=0.5), err
+    w.close()
