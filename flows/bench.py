@@ -4,6 +4,11 @@ With ``--cold`` it first runs the main job in a fresh directory (a cold start) a
 rerun (which must be all cache hits), and prints both tables, their wall times, the policy's training
 time and the time of one closed-loop policy step (``policy_step``: the run's checkpoint, batch 1, one
 torch thread, DDIM with its configured steps; traced as the rollout runs it, and eager as before).
+
+With ``--training`` it trains the policy again on the kept demos of the latest run in ``--dir`` (its
+``mlflow.db`` and cache), once with the default config's policy options and once per
+``key=value[,key=value]`` variant of them, one after the other in one process, and prints each one's
+wall time and final loss: a training option's cost and effect side by side, without a cold run.
 """
 from __future__ import annotations
 
@@ -93,6 +98,46 @@ def policy_step(checkpoint: Path, calls: int = 300) -> dict[str, float]:
     return out
 
 
+def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, float]]:
+    """``(variant, seconds, final loss)``: the configured policy, then each variant, trained on the kept
+    demos of the latest run in ``state``."""
+    import json
+
+    import mlflow
+
+    from flows import steps
+    from flows.export import compose
+    from flows.report import NODE_KEYS
+    from flows.store import ArtifactStore
+    from registry import parse_options, plugin_class
+
+    run = latest_run(f"sqlite:///{state}/mlflow.db", "marionette")
+    with open(mlflow.artifacts.download_artifacts(run_id=run.run_id, artifact_path=NODE_KEYS)) as f:
+        keys = json.load(f)
+    store = ArtifactStore(state / ".marionette" / "artifacts")
+    key = {n: k[0] if isinstance(k, list) else k for n, k in keys.items() if n in ("demos", "filter")}
+    demos = steps.kept(store.get("demos", key["demos"]), store.get("filter", key["filter"]))
+    from omegaconf import OmegaConf
+
+    policy = OmegaConf.to_container(compose([]).policy, resolve=True)  # the default config's policy
+    name, base = policy.pop("name"), policy
+    out = []
+    for variant in ["configured", *variants]:
+        change = {} if variant == "configured" else dict(kv.split("=", 1) for kv in variant.split(","))
+        opts = parse_options("policy", name, {**base, **{k: _value(v) for k, v in change.items()}, "progress_bar": False})
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            record = plugin_class("policy", name)(**opts).train(demos, str(Path(tmp) / "policy.pt"))
+            out.append((variant, time.perf_counter() - t0, float(record["final_loss"])))
+    return out
+
+
+def _value(text: str):
+    import yaml
+
+    return yaml.safe_load(text)
+
+
 def latest_checkpoint(home: Path) -> Path:
     return max((home / "artifacts" / "trained").glob("*.pt"), key=lambda p: p.stat().st_mtime)
 
@@ -101,9 +146,18 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cold", action="store_true", help="run the job cold in a fresh directory, then rerun it")
     ap.add_argument("--dir", default=None, help="directory for --cold (default: a new temporary one)")
-    ap.add_argument("overrides", nargs="*", default=["task=place", "robot=panda"])
+    ap.add_argument("--training", action="store_true",
+                    help="train again on the latest run's demos in --dir: configured, then each variant")
+    ap.add_argument("overrides", nargs="*", default=["task=place", "robot=panda"],
+                    help="the job's overrides; with --training, policy option variants (batch_size=128,train_steps=500)")
     a = ap.parse_args(argv)
-    if a.cold:
+    if a.training:
+        state = Path(a.dir or ".").absolute()
+        variants = [] if a.overrides == ap.get_default("overrides") else a.overrides
+        print("| policy options | training s | final loss |\n|---|---:|---:|")
+        for variant, seconds, loss in training_times(state, variants):
+            print(f"| {variant} | {seconds:.1f} | {loss:.4f} |", flush=True)
+    elif a.cold:
         cwd = Path(a.dir or tempfile.mkdtemp(prefix="marionette-bench-")).absolute()
         cwd.mkdir(parents=True, exist_ok=True)
         cold = run_job(cwd, a.overrides)
