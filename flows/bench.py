@@ -106,11 +106,13 @@ def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, f
     import mlflow
 
     from flows import steps
+    from flows.env import configure
     from flows.export import compose
     from flows.report import NODE_KEYS
     from flows.store import ArtifactStore
     from registry import parse_options, plugin_class
 
+    configure()  # the threads as a run sets them (one BLAS thread, torch's short spin), before torch loads
     run = latest_run(f"sqlite:///{state}/mlflow.db", "marionette")
     with open(mlflow.artifacts.download_artifacts(run_id=run.run_id, artifact_path=NODE_KEYS)) as f:
         keys = json.load(f)
