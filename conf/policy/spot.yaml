@@ -15,9 +15,9 @@ num_inference_steps: 10     # DDIM at run time
 lr: 1.0e-4                  # AdamW
 betas: [0.95, 0.999]
 weight_decay: 1.0e-6
-batch_size: 48              # of ~100-170 samples a task: the final loss of 128 (0.0509 against 0.0503 on hang's 6 demos) at well under half the compute
+batch_size: 48              # of ~100-170 samples a task: about the final loss of 128 (stack: 0.0524 against 0.0516) in 0.57 of the time (103 s against 180 s, idle)
 warmup_steps: 500           # cosine schedule with warm-up
-train_steps: 1000           # ~1-1.5 min on one CPU core at batch 48 (SPOT trains far longer on a GPU)
+train_steps: 1000           # ~1.7 min on one CPU core at batch 48 (SPOT trains far longer on a GPU)
 ema_power: 0.75             # EMA with warm-up, used for inference
 ema_max: 0.9999
 progress_weight: 0.1        # loss = MSE(t) + MSE(q) + w * BCE(progress)
