@@ -99,8 +99,8 @@ def policy_step(checkpoint: Path, calls: int = 300) -> dict[str, float]:
 
 
 def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, float]]:
-    """``(variant, seconds, final loss)``: the configured policy, then each variant, trained on the kept
-    demos of the latest run in ``state``."""
+    """``(variant, seconds, final loss)``: the default config's policy, then each variant (its options as
+    ``policy.`` overrides of the config), trained on the kept demos of the latest run in ``state``."""
     import json
 
     import mlflow
@@ -108,9 +108,9 @@ def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, f
     from flows import steps
     from flows.env import configure
     from flows.export import compose
+    from flows.jobs import Settings
     from flows.report import NODE_KEYS
     from flows.store import ArtifactStore
-    from registry import parse_options, plugin_class
 
     configure()  # the threads as a run sets them (one BLAS thread, torch's short spin), before torch loads
     run = latest_run(f"sqlite:///{state}/mlflow.db", "marionette")
@@ -119,25 +119,15 @@ def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, f
     store = ArtifactStore(state / ".marionette" / "artifacts")
     key = {n: k[0] if isinstance(k, list) else k for n, k in keys.items() if n in ("demos", "filter")}
     demos = steps.kept(store.get("demos", key["demos"]), store.get("filter", key["filter"]))
-    from omegaconf import OmegaConf
-
-    policy = OmegaConf.to_container(compose([]).policy, resolve=True)  # the default config's policy
-    name, base = policy.pop("name"), policy
     out = []
     for variant in ["configured", *variants]:
-        change = {} if variant == "configured" else dict(kv.split("=", 1) for kv in variant.split(","))
-        opts = parse_options("policy", name, {**base, **{k: _value(v) for k, v in change.items()}, "progress_bar": False})
+        change = [] if variant == "configured" else [f"policy.{kv}" for kv in variant.split(",")]
+        policy = Settings(compose([*change, "policy.progress_bar=false"])).plugin("policy")
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            record = plugin_class("policy", name)(**opts).train(demos, str(Path(tmp) / "policy.pt"))
+            record = policy.train(demos, str(Path(tmp) / "policy.pt"))
             out.append((variant, time.perf_counter() - t0, float(record["final_loss"])))
     return out
-
-
-def _value(text: str):
-    import yaml
-
-    return yaml.safe_load(text)
 
 
 def latest_checkpoint(home: Path) -> Path:
