@@ -1,8 +1,8 @@
-"""``python -m flows.bench_storage``: what storing depth as float16 costs and saves, on generated videos.
+"""``python -m flows.bench_storage``: what storing depth packed (log-quantised) costs and saves, on generated videos.
 
 Per video: the cache entry's size (zlib, as ``flows.store.ArtifactStore`` writes it) of the depth model's
-output and of the calibrated depth, in float32 and as stored (float16), and the calibrated depth's AbsRel
-against the truth from the float32 and from the stored depth (the error float16 adds, next to the error
+output and of the calibrated depth, in float32 and as stored (``registry.artifacts.PackedDepth``), and the calibrated depth's AbsRel
+against the truth from the float32 and from the stored depth (the error the packing adds, next to the error
 the depth has anyway). ``--state-dir DIR`` prints the cache table of a state directory as well.
 
     python -m flows.bench_storage --task hang --scenes 2
@@ -24,7 +24,7 @@ def entry_size(obj, as_float32: bool) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "entry.joblib"
-        # a plain dict of the fields: pickled without DepthVideo's float16 step
+        # a plain dict of the fields: pickled without DepthVideo's packing
         payload = dict(obj.__dict__) if as_float32 else obj
         joblib.dump(payload, path, compress=("zlib", 1))
         return path.stat().st_size

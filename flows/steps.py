@@ -166,7 +166,7 @@ def calibrated(fit: DepthCalibration, depth: DepthVideo, reference: np.ndarray) 
     if fit.align is None or len(fit.align) != len(rel):
         raise StepError(f"calibrate: the fit is of a {0 if fit.align is None else len(fit.align)}-frame video, "
                         f"the depth has {len(rel)} frames")
-    # float32 throughout: the depth is float16-exact and a float64 pass per frame cost twice the time
+    # float32 throughout: the stored depth is exact to 0.1% only and a float64 pass per frame cost twice the time
     scale = scale_map(fit.coef, fit.grid, *rel.shape[1:]).astype(np.float32)
     b, near = np.float32(fit.coef[-1]), np.float32(1.0 / fit.max_depth)
     metric = np.zeros(rel.shape, dtype=np.float32)

@@ -74,9 +74,10 @@ class Video:
 
 @dataclass
 class DepthVideo:
-    """Depth per frame. Pickled (the cache, a copy) as float16: a third of float32's size once
-    compressed, a relative error under 0.05%, well under the calibrated depth's own error (~0.3% AbsRel,
-    ``python -m flows.bench_storage``); float32 again when loaded."""
+    """Depth per frame. Pickled (the cache, a copy) packed (``PackedDepth``): quantised in steps of
+    ``DEPTH_STEP`` of its logarithm, so within 0.1% of the value, 0.06% rms, against the calibrated
+    depth's own ~0.3% AbsRel (``python -m flows.bench_storage``), and about 0.55 of float16's size once
+    compressed; float32 again when loaded. The hidden truth's depth frames are packed at ``TRUTH_STEP``."""
 
     depth: np.ndarray  # T x H x W float32
     kind: str  # "metric" (metres) or "relative_disparity" (affine-invariant, larger = nearer)
@@ -84,19 +85,66 @@ class DepthVideo:
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        d = np.asarray(self.depth)
-        if d.dtype == np.float32 and d.size and np.abs(d).max() < FLOAT16_MAX:
-            state["depth"] = d.astype(np.float16)
+        state["depth"] = PackedDepth.pack(self.depth, DEPTH_STEP)
+        if isinstance(self.truth, dict) and isinstance(self.truth.get("depth"), np.ndarray):
+            state["truth"] = {**self.truth, "depth": PackedDepth.pack(self.truth["depth"], TRUTH_STEP)}
         return state
 
     def __setstate__(self, state: dict) -> None:
-        d = state.get("depth")
-        if isinstance(d, np.ndarray) and d.dtype == np.float16:
-            state = {**state, "depth": d.astype(np.float32)}
+        state = {**state, "depth": PackedDepth.unpack(state.get("depth"))}
+        if isinstance(state.get("truth"), dict):
+            state["truth"] = {**state["truth"], "depth": PackedDepth.unpack(state["truth"].get("depth"))}
         self.__dict__.update(state)
 
 
-FLOAT16_MAX = 6.0e4  # depth stored as float16 only below this (its largest finite value is 65504)
+DEPTH_STEP = 2e-3  # a third of the depth stand-in's per-pixel noise (0.3%): the quantisation adds ~1% to it
+TRUTH_STEP = 1e-4  # the hidden truth is noise-free and compresses well at a finer step
+
+
+@dataclass
+class PackedDepth:
+    """A depth video (0 = invalid) as integers ``q = round(log(depth) / step) - q0`` (1 and up; 0 invalid),
+    each row's differences zig-zag coded as uint16 and split into a low and a high byte plane: the
+    store's zlib then sees the noise in one plane and almost nothing in the other, where float16 bytes
+    interleave both (float16 at 1.0 has a 0.1% step as well, but compressed to 1.8x this)."""
+
+    step: float
+    q0: int
+    planes: np.ndarray  # 2 x T x H x W uint8
+
+    @classmethod
+    def pack(cls, depth: Any, step: float) -> Any:
+        """Packed, or ``depth`` as it is when it is not a float array the code covers (non-finite
+        values, or a range wider than 2^15 steps)."""
+        d = np.asarray(depth) if isinstance(depth, np.ndarray) else None
+        if d is None or d.ndim != 3 or d.dtype != np.float32 or not d.size or not np.isfinite(d).all():
+            return depth
+        positive = np.where(d > 0, d, np.inf).min()
+        if not np.isfinite(positive):
+            return depth
+        q0 = int(np.rint(np.log(float(positive)) / step)) - 1
+        if np.rint(np.log(float(d.max())) / step) - q0 >= 2 ** 15:
+            return depth
+        planes = np.empty((2, *d.shape), np.uint8)
+        for k, frame in enumerate(d):
+            valid = frame > 0
+            logs = np.log(frame, where=valid, out=np.zeros(frame.shape, np.float64), dtype=np.float64)
+            q = np.where(valid, np.rint(logs / step) - q0, 0).astype(np.int32)
+            r = np.diff(q, axis=1, prepend=0)
+            z = ((r << 1) ^ (r >> 31)).astype(np.uint16)  # zig-zag: small differences, small numbers
+            planes[0, k], planes[1, k] = z & 0xFF, z >> 8
+        return cls(step=float(step), q0=q0, planes=planes)
+
+    @staticmethod
+    def unpack(packed: Any) -> Any:
+        if not isinstance(packed, PackedDepth):
+            return packed
+        out = np.empty(packed.planes.shape[1:], np.float32)
+        for k in range(len(out)):
+            z = packed.planes[0, k].astype(np.int32) | (packed.planes[1, k].astype(np.int32) << 8)
+            q = np.cumsum((z >> 1) ^ -(z & 1), axis=1)
+            out[k] = np.where(q > 0, np.exp((q + packed.q0) * packed.step), 0.0)
+        return out
 
 
 @dataclass

@@ -1,10 +1,11 @@
-"""The cache keeps depth as float16 (much smaller on disk, float32 again when read, within 0.05%), and
-keeps it once: the calibrate node stores its fit, from which the metric depth is computed again."""
+"""The cache keeps depth packed (log-quantised: within 0.1%, float32 again when read, and much smaller
+on disk than float16), and keeps it once: the calibrate node stores its fit, from which the metric depth
+is computed again."""
 import numpy as np
 
 from flows import steps
 from flows.store import ArtifactStore
-from registry.artifacts import DepthVideo
+from registry.artifacts import DEPTH_STEP, DepthVideo
 
 
 def _depth(rng) -> np.ndarray:
@@ -14,26 +15,40 @@ def _depth(rng) -> np.ndarray:
     return (base[None] * (1 + 0.003 * rng.standard_normal((20, 120, 160)))).astype(np.float32)
 
 
-def test_depth_is_stored_small_and_read_back_as_float32_within_the_precision(tmp_path):
+def test_depth_is_stored_small_and_read_back_as_float32_within_the_step(tmp_path):
     rng = np.random.default_rng(0)
     depth = _depth(rng)
     depth[:, :5] = 0.0  # invalid pixels stay exactly invalid
+    depth[:, 60:70, 40:50] = 0.0
+    truth = {"depth": depth[::4] * 1.5}
     store = ArtifactStore(tmp_path)
-    store.put("calibrate", "k", DepthVideo(depth, "metric"))
-    store.put("plain", "k", {"depth": depth})  # the same array without DepthVideo's storage rule
-    back = store.get("calibrate", "k").depth
-    assert back.dtype == np.float32 and back.shape == depth.shape
+    store.put("calibrate", "k", DepthVideo(depth, "metric", truth=truth))
+    store.put("half", "k", {"depth": depth.astype(np.float16)})  # the same array as float16
+    back = store.get("calibrate", "k")
+    assert back.depth.dtype == np.float32 and back.depth.shape == depth.shape
     valid = depth > 0
-    assert np.all(back[~valid] == 0)
-    assert (np.abs(back - depth)[valid] / depth[valid]).max() < 5e-4
-    assert store.path("calibrate", "k").stat().st_size < 0.6 * store.path("plain", "k").stat().st_size
+    assert np.all(back.depth[~valid] == 0)
+    rel = np.abs(back.depth - depth)[valid] / depth[valid]
+    assert rel.max() <= np.expm1(DEPTH_STEP / 2) + 1e-6 and rel.max() > 1e-4  # quantised, within half a step
+    assert np.sqrt(np.mean(rel ** 2)) < 0.3 * 0.003  # well under the depth's own noise
+    t = back.truth["depth"]
+    assert np.all(t[truth["depth"] == 0] == 0)
+    assert np.abs(t - truth["depth"]).max() < 1e-4 * truth["depth"].max()  # the truth at a finer step
+    assert store.path("calibrate", "k").stat().st_size < 0.7 * store.path("half", "k").stat().st_size
 
 
-def test_depth_beyond_float16_range_is_kept_in_float32(tmp_path):
-    depth = np.full((2, 4, 4), 1e5, np.float32)  # a depth model's raw disparity may be that large
+def test_depth_the_code_does_not_cover_is_kept_as_it_is(tmp_path):
     store = ArtifactStore(tmp_path)
-    store.put("depth", "k", DepthVideo(depth, "relative_disparity"))
-    assert np.array_equal(store.get("depth", "k").depth, depth)
+    large = np.full((2, 4, 4), 1e5, np.float32)  # a depth model's raw disparity may be that large: packed
+    store.put("depth", "a", DepthVideo(large, "relative_disparity"))
+    np.testing.assert_allclose(store.get("depth", "a").depth, large, rtol=1e-3)
+    wide = large.copy()
+    wide[0, 0, 0] = 1e-25  # more than 2^15 steps from the largest value
+    not_finite = large.copy()
+    not_finite[1, 1, 1] = np.nan
+    for key, d in (("b", wide), ("c", not_finite)):
+        store.put("depth", key, DepthVideo(d, "relative_disparity"))
+        np.testing.assert_array_equal(store.get("depth", key).depth, d)
 
 
 def test_the_calibrate_entry_is_its_fit_and_gives_back_the_metric_depth_of_the_full_calibration(tmp_path):

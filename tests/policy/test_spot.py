@@ -113,6 +113,31 @@ def test_load_and_predict(trained, demos):
     np.testing.assert_allclose(runner.predict(T0)[0], poses)
 
 
+def test_checkpoint_leaves_out_the_taps_that_meet_only_padding_and_predicts_the_same(trained, demos, tmp_path):
+    """At horizon 4 the deeper levels run at lengths 2 and 1: their outer kernel taps never meet data.
+    The checkpoint keeps the others only, and the runner loaded from it predicts exactly as the net it
+    was saved from."""
+    policy, path, _ = trained
+    ck = checkpoint.load(str(path))
+    saved = torch.load(path, weights_only=True)
+    full = sum(v.numel() for v in ck.net.state_dict().values())
+    assert sum(v.numel() for v in saved["state_dict"].values()) < 0.75 * full
+    # whatever the left-out taps hold (here not zeros, as loaded), the predictions are the same
+    params = dict(ck.net.named_parameters())
+    with torch.no_grad():
+        for name, (lo, hi) in saved["taps"].items():
+            params[name][:, :, :lo] = 1.0
+            params[name][:, :, hi:] = -1.0
+    whole = SpotRunner(ck.net, ck.normalizer, inference_scheduler(ck.opts), ck.opts.horizon, ck.opts.n_obs_steps,
+                       ck.opts.seed)
+    loaded = policy.load(str(path))
+    for T in demos[0].T_target_grasp[:5]:
+        a, pa = whole.predict_pose7(T)
+        b, pb = loaded.predict_pose7(T)
+        np.testing.assert_array_equal(a, b)
+        assert pa == pb
+
+
 def _episode(runner, poses):
     return [runner.predict_pose7(T) for T in poses]
 
