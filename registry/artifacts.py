@@ -9,6 +9,7 @@ may read them; a real plugin must work with ``truth=None``.
 """
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -76,7 +77,7 @@ class Video:
 class DepthVideo:
     """Depth per frame. Pickled (the cache, a copy) packed (``PackedDepth``): quantised in steps of
     ``DEPTH_STEP`` of its logarithm, so within 0.1% of the value, 0.06% rms, against the calibrated
-    depth's own ~0.3% AbsRel (``python -m flows.bench_storage``), and about 0.55 of float16's size once
+    depth's own ~0.3% AbsRel (``python -m flows.bench_storage``), and about 0.52 of float16's size once
     compressed; float32 again when loaded. The hidden truth's depth frames are packed at ``TRUTH_STEP``."""
 
     depth: np.ndarray  # T x H x W float32
@@ -104,13 +105,15 @@ TRUTH_STEP = 1e-4  # the hidden truth is noise-free and compresses well at a fin
 @dataclass
 class PackedDepth:
     """A depth video (0 = invalid) as integers ``q = round(log(depth) / step) - q0`` (1 and up; 0 invalid),
-    each row's differences zig-zag coded as uint16 and split into a low and a high byte plane: the
-    store's zlib then sees the noise in one plane and almost nothing in the other, where float16 bytes
-    interleave both (float16 at 1.0 has a 0.1% step as well, but compressed to 1.8x this)."""
+    each row's differences zig-zag coded as uint16 and split into a low and a high byte plane, deflated:
+    zlib then sees the noise in one plane and almost nothing in the other, where float16 bytes
+    interleave both (float16 at 1.0 has a 0.1% step as well, but compressed to 1.9x this). Level 4, not
+    the store's 1: 9% smaller for 0.5 s more a video."""
 
     step: float
     q0: int
-    planes: np.ndarray  # 2 x T x H x W uint8
+    shape: tuple[int, int, int]
+    data: bytes  # zlib of the planes, 2 x T x H x W uint8
 
     @classmethod
     def pack(cls, depth: Any, step: float) -> Any:
@@ -133,15 +136,16 @@ class PackedDepth:
             r = np.diff(q, axis=1, prepend=0)
             z = ((r << 1) ^ (r >> 31)).astype(np.uint16)  # zig-zag: small differences, small numbers
             planes[0, k], planes[1, k] = z & 0xFF, z >> 8
-        return cls(step=float(step), q0=q0, planes=planes)
+        return cls(step=float(step), q0=q0, shape=tuple(d.shape), data=zlib.compress(planes.tobytes(), 4))
 
     @staticmethod
     def unpack(packed: Any) -> Any:
         if not isinstance(packed, PackedDepth):
             return packed
-        out = np.empty(packed.planes.shape[1:], np.float32)
+        planes = np.frombuffer(zlib.decompress(packed.data), np.uint8).reshape(2, *packed.shape)
+        out = np.empty(packed.shape, np.float32)
         for k in range(len(out)):
-            z = packed.planes[0, k].astype(np.int32) | (packed.planes[1, k].astype(np.int32) << 8)
+            z = planes[0, k].astype(np.int32) | (planes[1, k].astype(np.int32) << 8)
             q = np.cumsum((z >> 1) ^ -(z & 1), axis=1)
             out[k] = np.where(q > 0, np.exp((q + packed.q0) * packed.step), 0.0)
         return out
@@ -259,8 +263,50 @@ class Episode:
 class EvalResult:
     robot: str
     episodes: list[Episode]
-    video: np.ndarray | None = None  # one rollout, T x H x W x 3
+    video: np.ndarray | None = None  # one rollout, T x H x W x 3; pickled as H.264 (it is for people to watch)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if isinstance(self.video, np.ndarray) and self.video.ndim == 4 and len(self.video):
+            state["video"] = H264.encode(self.video)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        if isinstance(state.get("video"), H264):
+            state = {**state, "video": state["video"].decode()}
+        self.__dict__.update(state)
 
     @property
     def success_rate(self) -> float:
         return float(np.mean([e.success for e in self.episodes])) if self.episodes else 0.0
+
+
+@dataclass
+class H264:
+    """A video's frames as an mp4 file's bytes (imageio's ffmpeg, quality 7 of 10): a 596-frame rollout
+    at 320 x 240 is 0.47 MB against 8.6 MB of deflated frames, its pixels 0.9 levels off on average."""
+
+    mp4: bytes
+
+    @classmethod
+    def encode(cls, frames: np.ndarray) -> "H264":
+        import tempfile
+
+        import imageio.v2 as imageio
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = f"{tmp}/video.mp4"
+            imageio.mimwrite(path, list(frames), fps=25, quality=7, macro_block_size=16)
+            with open(path, "rb") as f:
+                return cls(f.read())
+
+    def decode(self) -> np.ndarray:
+        import tempfile
+
+        import imageio.v2 as imageio
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = f"{tmp}/video.mp4"
+            with open(path, "wb") as f:
+                f.write(self.mp4)
+            return np.stack(imageio.mimread(path, memtest=False))

@@ -25,7 +25,8 @@ class SpotNet(nn.Module):
     """Pose encoder (obs -> feature), denoiser (noisy actions | feature, step) and progress head."""
 
     def __init__(self, n_obs_steps: int = 1, encoder_dims=(64, 64), down_dims=(128, 256, 384),
-                 kernel_size: int = 5, diffusion_step_embed_dim: int = 128, blocks_per_level: int = 2):
+                 kernel_size: int = 5, diffusion_step_embed_dim: int = 128, blocks_per_level: int = 2,
+                 horizon: int | None = None):
         super().__init__()
         enc = [POSE_DIM * n_obs_steps, *encoder_dims]
         self.encoder = mlp(enc)
@@ -37,13 +38,14 @@ class SpotNet(nn.Module):
             down_dims=tuple(down_dims),
             kernel_size=kernel_size,
             blocks_per_level=blocks_per_level,
+            horizon=horizon,  # given: the kernel taps this horizon never reaches are left out
         )
         self.progress_head = mlp([feat, feat, 1], out_act=False)
 
     @classmethod
     def from_options(cls, opts: SpotOptions) -> "SpotNet":
         return cls(opts.n_obs_steps, opts.encoder_dims, opts.down_dims, opts.kernel_size,
-                   opts.diffusion_step_embed_dim, opts.blocks_per_level)
+                   opts.diffusion_step_embed_dim, opts.blocks_per_level, horizon=opts.horizon)
 
     def encode(self, obs_n: torch.Tensor) -> torch.Tensor:
         """B x n_obs x 7 normalised poses -> B x F."""

@@ -55,10 +55,14 @@ class _Matmul:
 
 
 class ShortConv1d(_Matmul, nn.Conv1d):
-    """A "same" Conv1d: windows of the taps that meet data at this length times those taps' weights."""
+    """A "same" Conv1d: windows of the taps that meet data at this length times those taps' weights.
+
+    ``keep_taps`` drops the taps a layer's length never reaches from its weight (they would only ever
+    multiply padding): ``weight[:, :, j]`` is then tap ``first_tap + j``."""
 
     def __init__(self, c_in: int, c_out: int, kernel_size: int):
         super().__init__(c_in, c_out, kernel_size, padding=kernel_size // 2)
+        self.first_tap = 0
 
     def taps(self, length: int) -> tuple[int, int]:
         """The kernel taps ``lo:hi`` that meet the input at this length (the others see padding only)."""
@@ -66,9 +70,18 @@ class ShortConv1d(_Matmul, nn.Conv1d):
         c = k // 2
         return max(0, c - length + 1), min(k, c + length)
 
+    def keep_taps(self, lo: int, hi: int) -> None:
+        self.weight = nn.Parameter(self.weight.detach()[:, :, lo:hi].clone())
+        self.first_tap = lo
+        self.__dict__.pop("_matrix_cache", None)
+
     def build_matrix(self, length: int) -> torch.Tensor:
         """(taps * C_in) x C_out, tap-major."""
         lo, hi = self.taps(length)
+        lo, hi = lo - self.first_tap, hi - self.first_tap
+        if lo < 0 or hi > self.weight.shape[-1]:
+            raise ValueError(f"a layer trimmed to taps {self.first_tap}:{self.first_tap + self.weight.shape[-1]} "
+                             f"got length {length}: the net runs at the horizon it was built for only")
         return self.weight[:, :, lo:hi].permute(2, 1, 0).reshape(-1, self.out_channels)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -169,6 +182,7 @@ class ConditionalUnet1D(nn.Module):
         kernel_size: int = 5,
         n_groups: int = 8,
         blocks_per_level: int = 2,
+        horizon: int | None = None,
     ):
         super().__init__()
         d = diffusion_step_embed_dim
@@ -203,6 +217,29 @@ class ConditionalUnet1D(nn.Module):
             ShortConv1d(down_dims[0], input_dim, 1),
         )
         self.blocks = [m for m in self.modules() if isinstance(m, FiLMResBlock1D)]  # network order
+        if horizon is not None:
+            self.keep_live_taps(horizon, input_dim, global_cond_dim)
+
+    def keep_live_taps(self, horizon: int, input_dim: int, global_cond_dim: int) -> None:
+        """Drop every kernel tap that meets only padding at ``horizon``, after the weights were drawn
+        (so they are drawn as for the whole kernel). At H = 4 the deeper levels run at lengths 2 and 1,
+        and the dropped taps are 55% of the weights: they never touch an output, but the optimiser and
+        the EMA would update them every step and the checkpoint would keep them."""
+        convs = [m for m in self.modules() if isinstance(m, ShortConv1d)]
+        seen: dict[ShortConv1d, set[int]] = {}
+        hooks = [m.register_forward_pre_hook(lambda m, args: seen.setdefault(m, set()).add(int(args[0].shape[-1])))
+                 for m in convs]
+        try:
+            with torch.no_grad():
+                self(torch.zeros(1, horizon, input_dim), 0, torch.zeros(1, global_cond_dim))
+        finally:
+            for h in hooks:
+                h.remove()
+        for m, lengths in seen.items():
+            spans = [m.taps(n) for n in lengths]
+            lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
+            if (lo, hi) != (0, m.kernel_size[0]):
+                m.keep_taps(lo, hi)
 
     def condition(self, timestep, global_cond: torch.Tensor) -> list[torch.Tensor]:
         """The FiLM parameters of every block for diffusion step(s) ``timestep`` and condition B x G.

@@ -65,3 +65,21 @@ def test_the_calibrate_entry_is_its_fit_and_gives_back_the_metric_depth_of_the_f
     whole, _ = steps.calibrate(store.get("depth", "k"), reference)
     assert np.array_equal(metric.depth, whole.depth)
     assert np.abs(metric.depth[1:] - depth[1:]).mean() / depth.mean() < 0.003
+
+
+def test_the_rollout_video_is_stored_as_h264_a_fraction_of_its_frames(tmp_path):
+    from registry.artifacts import EvalResult
+
+    frames = np.full((50, 240, 320, 3), 90, np.uint8)
+    v, u = np.mgrid[0:240, 0:320]
+    frames[..., 1] = (u // 2).astype(np.uint8)  # a gradient, and a square moving across it
+    for k in range(50):
+        frames[k, 100:140, 4 * k:4 * k + 40] = (220, 60, 40)
+    store = ArtifactStore(tmp_path)
+    store.put("evaluate", "k", EvalResult("gantry", [], frames))
+    store.put("raw", "k", {"video": frames})
+    back = store.get("evaluate", "k").video
+    assert back.shape == frames.shape and back.dtype == np.uint8
+    assert np.abs(back.astype(int) - frames).mean() < 3  # lossy, but the same pictures
+    assert np.abs(back[30, 110:130, 130:150].astype(int) - (220, 60, 40)).max() < 30  # the square where it was
+    assert store.path("evaluate", "k").stat().st_size < 0.2 * store.path("raw", "k").stat().st_size

@@ -113,29 +113,50 @@ def test_load_and_predict(trained, demos):
     np.testing.assert_allclose(runner.predict(T0)[0], poses)
 
 
-def test_checkpoint_leaves_out_the_taps_that_meet_only_padding_and_predicts_the_same(trained, demos, tmp_path):
+def _full_kernels(net: SpotNet, opts, fill: float) -> SpotNet:
+    """The same net with every kernel tap: the trimmed weights in their taps, ``fill`` in the others."""
+    full = SpotNet(opts.n_obs_steps, opts.encoder_dims, opts.down_dims, opts.kernel_size,
+                   opts.diffusion_step_embed_dim, opts.blocks_per_level)
+    state = full.state_dict()
+    trimmed = dict(net.named_modules())
+    with torch.no_grad():
+        for k, v in net.state_dict().items():
+            if state[k].shape == v.shape:
+                state[k].copy_(v)
+            else:
+                lo = trimmed[k.rsplit(".", 1)[0]].first_tap
+                state[k].fill_(fill)
+                state[k][:, :, lo:lo + v.shape[-1]] = v
+    return full
+
+
+def test_the_net_leaves_out_the_taps_that_meet_only_padding_and_predicts_the_same(trained, demos):
     """At horizon 4 the deeper levels run at lengths 2 and 1: their outer kernel taps never meet data.
-    The checkpoint keeps the others only, and the runner loaded from it predicts exactly as the net it
-    was saved from."""
+    The net built for its horizon leaves them out (the checkpoint too), its weights are drawn as the
+    whole kernels' are, and it predicts exactly as the whole net does, whatever the left-out taps hold."""
     policy, path, _ = trained
     ck = checkpoint.load(str(path))
-    saved = torch.load(path, weights_only=True)
-    full = sum(v.numel() for v in ck.net.state_dict().values())
-    assert sum(v.numel() for v in saved["state_dict"].values()) < 0.75 * full
-    # whatever the left-out taps hold (here not zeros, as loaded), the predictions are the same
-    params = dict(ck.net.named_parameters())
-    with torch.no_grad():
-        for name, (lo, hi) in saved["taps"].items():
-            params[name][:, :, :lo] = 1.0
-            params[name][:, :, hi:] = -1.0
-    whole = SpotRunner(ck.net, ck.normalizer, inference_scheduler(ck.opts), ck.opts.horizon, ck.opts.n_obs_steps,
-                       ck.opts.seed)
+    o = ck.opts
+    full = _full_kernels(ck.net, o, fill=0.5)
+    n_full = sum(v.numel() for v in full.state_dict().values())
+    assert sum(v.numel() for v in torch.load(path, weights_only=True)["state_dict"].values()) < 0.75 * n_full
+    whole = SpotRunner(full, ck.normalizer, inference_scheduler(o), o.horizon, o.n_obs_steps, o.seed)
     loaded = policy.load(str(path))
     for T in demos[0].T_target_grasp[:5]:
         a, pa = whole.predict_pose7(T)
         b, pb = loaded.predict_pose7(T)
         np.testing.assert_array_equal(a, b)
         assert pa == pb
+    torch.manual_seed(3)
+    drawn = SpotNet.from_options(o)
+    torch.manual_seed(3)
+    reference = _full_kernels(drawn, o, fill=np.nan).state_dict()  # the drawn net's weights, whole
+    torch.manual_seed(3)
+    for k, v in SpotNet(o.n_obs_steps, o.encoder_dims, o.down_dims, o.kernel_size, o.diffusion_step_embed_dim,
+                        o.blocks_per_level).state_dict().items():
+        kept = ~reference[k].isnan()
+        assert torch.equal(v[kept], reference[k][kept]), k
+    assert sum(v.numel() for v in drawn.parameters()) < 0.75 * n_full
 
 
 def _episode(runner, poses):
