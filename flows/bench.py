@@ -2,7 +2,7 @@
 
 With ``--cold`` it first runs the main job in a fresh directory (a cold start) and then an identical
 rerun (which must be all cache hits), and prints both tables, their wall times, the policy's training
-time and the time of one closed-loop policy step (``policy_step``: the run's checkpoint, batch 1, one
+time, the cache by node and the time of one closed-loop policy step (``policy_step``: the run's checkpoint, batch 1, one
 torch thread, DDIM with its configured steps; traced as the rollout runs it, and eager as before).
 
 With ``--training`` it trains the policy again on the kept demos of the latest run in ``--dir`` (its
@@ -130,6 +130,13 @@ def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, f
     return out
 
 
+def cache_table(home: Path) -> str:
+    """``flows.cache``'s table of the entries under ``home`` (one run's, in a fresh directory)."""
+    from flows.cache import by_node, entries
+
+    return by_node(entries(home / "artifacts"), None, time.time())
+
+
 def latest_checkpoint(home: Path) -> Path:
     return max((home / "artifacts" / "trained").glob("*.pt"), key=lambda p: p.stat().st_mtime)
 
@@ -162,6 +169,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"\nprocess wall time: cold {cold:.1f} s, rerun {warm:.1f} s (in {cwd})")
         print(f"policy training (cold run): {cold_run.get('metrics.time.policy', float('nan')):.1f} s; one policy step: "
               f"{step['traced']:.1f} ms traced ({step['eager']:.1f} ms eager)")
+        print("\n## the cache of the cold run\n" + cache_table(cwd / ".marionette"))
     else:
         print(node_table(latest_run("sqlite:///mlflow.db", "marionette")))
 

@@ -185,8 +185,10 @@ class Masks:
     scores: np.ndarray | None = None  # T x len(labels) detection confidences
     truth: dict[str, Any] | None = None  # true masks of some frames, attached by the pipeline for metrics
 
-    def of(self, label: str) -> np.ndarray:
-        return self.index == (self.labels.index(label) + 1)
+    def of(self, label: str, frame: int | None = None) -> np.ndarray:
+        """The mask of ``label``: on every frame (T x H x W), or on one."""
+        index = self.index if frame is None else self.index[frame]
+        return index == (self.labels.index(label) + 1)
 
 
 @dataclass

@@ -97,7 +97,7 @@ class StereoMesh(MeshPlugin):
         if masks is None or name not in masks.labels:
             raise MeshError(f"mesh=stereo: no mask of '{name}' in the stereo image")
         K = np.asarray(capture.camera.K, dtype=np.float64)
-        mask = masks.of(name)[0]
+        mask = masks.of(name, 0)
         pts = self.observed_points(capture, mask, K, name)
         ref_depth = capture.scenes[capture.stereo_scene].depth
         up, c = support_plane(ref_depth, K, exclude=masks.index[0] > 0)

@@ -104,7 +104,7 @@ class CameraObserver(TruthObserver):
 
     def mask(self, rgb: np.ndarray, role: str) -> np.ndarray:
         masks = self.segmenter.segment(Video(frames=rgb[None], fps=1.0, scene=-1), self.prompts.objects)
-        mask = masks.of(self.names[role])[0] & ~self.world.segmentation()["robot"]
+        mask = masks.of(self.names[role], 0) & ~self.world.segmentation()["robot"]
         T_cam = self.trackers[role].T if self.trackers[role].T is not None else self.prior[role]
         if T_cam is None or not mask.any():
             return mask

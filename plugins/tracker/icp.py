@@ -69,7 +69,7 @@ class IcpTracker(TrackerPlugin):
             ok = np.zeros(n, dtype=bool)
             c = np.zeros(n)
             for t in range(n):
-                mask = masks.of(name)[t]
+                mask = masks.of(name, t)
                 T, c[t], ok[t] = tracker.update(depth.depth[t], mask)
                 if T is not None:
                     P[t] = T
