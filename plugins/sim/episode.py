@@ -56,6 +56,7 @@ class Limits:
     reanchor_after: int = 3  # held: the grasp is measured again once seen elsewhere this many steps in a row (0: never)
     grasp_attempts: int = 3  # fingers closed on nothing: back off and grasp again, this many tries in all
     pass_over: int = 3  # out of reach, the hand may go to a later pose of the horizon, this many passed over
+    resample: int = 2  # no pose of the horizon in reach: the policy is asked again (new noise), this many times
 
     def __post_init__(self):
         check(self.max_steps >= 1, "max_steps", f"must be >= 1, got {self.max_steps}")
@@ -66,6 +67,7 @@ class Limits:
         check(self.reanchor_after >= 0, "reanchor_after", f"must be >= 0, got {self.reanchor_after}")
         check(self.pass_over >= 0, "pass_over", f"must be >= 0, got {self.pass_over}")
         check(self.grasp_attempts >= 1, "grasp_attempts", f"must be >= 1, got {self.grasp_attempts}")
+        check(self.resample >= 0, "resample", f"must be >= 0, got {self.resample}")
 
 
 def step_towards(rec: Recorder, handle: RobotHandle, T_ee: np.ndarray, T_ee_next: np.ndarray, speed: float,
@@ -98,6 +100,19 @@ def step_to_predicted(rec: Recorder, handle: RobotHandle, T_world_target: np.nda
     return False
 
 
+def step_or_resample(rec: Recorder, handle: RobotHandle, policy: PolicyRunner, rel: np.ndarray,
+                     T_world_target: np.ndarray, T_world_obj: np.ndarray, pred: np.ndarray, lim: Limits) -> bool:
+    """``step_to_predicted``; where no pose of the horizon is in reach, the policy samples another horizon
+    from the same observation (a diffusion policy's samples differ with their noise: one may stay within
+    the arm's reach), up to ``lim.resample`` times."""
+    for attempt in range(lim.resample + 1):
+        if attempt:
+            pred, _ = policy.predict(rel)
+        if step_to_predicted(rec, handle, T_world_target, T_world_obj, pred, lim):
+            return True
+    return False
+
+
 def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, held: Held, rec: Recorder,
                lim: Limits, path: list[np.ndarray] | None = None) -> tuple[int, Episode | None]:
     """Closed loop, receding horizon; ``(steps, None)`` when the policy says done, else a failed Episode.
@@ -114,7 +129,7 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, h
         rec.progress = progress
         if progress > lim.progress_done and still_predicted(rel, pred):
             return steps, None
-        if not step_to_predicted(rec, handle, T_world_target, T_world_obj, pred, lim):
+        if not step_or_resample(rec, handle, policy, rel, T_world_target, T_world_obj, pred, lim):
             return steps, Episode(False, "ik_unreachable", steps, {"progress": progress})
         if held.dropped(handle):
             return steps, Episode(False, "slip", steps, {"progress": progress})

@@ -89,20 +89,22 @@ def attempt_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: Polic
             raise
         T_world_obj = T_world_last  # the hand backing off still hides it: where it was seen
     rel0 = se3.inv(T_world_target) @ T_world_obj
-    plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
-    policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the plan's first
-    final_world = np.stack([T_world_target @ T for T in plan[-5:]])
-    grasps = unlike(grasp.propose(meshes[prompts.grasp], T_world_obj, meshes[prompts.target], T_world_target,
-                                  final_world, handle.gripper), missed)
-    if not grasps:
-        return None, Episode(False, "grasp_failed", 0, {"grasps": 0.0}), None, T_world_obj
-    path_world = np.stack([T_world_target @ T for T in plan])
     grasp_body, target_body = world.body_id("grasp"), world.body_id("target")
     seen_target = [(meshes[prompts.target], T_world_target)]  # the arm avoids the target it perceives
-    chosen = choose_grasp(handle, grasps, T_world_obj, path_world,
-                          avoid=lambda q: handle.arm_collides(q, [grasp_body, target_body], seen_target),
-                          pass_over=lim.pass_over)
-    if chosen is None:
+    for attempt in range(lim.resample + 1):  # no grasp carries the object along this plan: another sample
+        plan = plan_open_loop(policy, rel0, lim.progress_done, lim.max_steps)
+        final_world = np.stack([T_world_target @ T for T in plan[-5:]])
+        grasps = unlike(grasp.propose(meshes[prompts.grasp], T_world_obj, meshes[prompts.target], T_world_target,
+                                      final_world, handle.gripper), missed)
+        chosen = grasps and choose_grasp(handle, grasps, T_world_obj, np.stack([T_world_target @ T for T in plan]),
+                                         avoid=lambda q: handle.arm_collides(q, [grasp_body, target_body], seen_target),
+                                         pass_over=lim.pass_over)
+        if chosen:
+            break
+    policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the first plan's first
+    if not grasps:
+        return None, Episode(False, "grasp_failed", 0, {"grasps": 0.0}), None, T_world_obj
+    if not chosen:
         return None, Episode(False, "ik_unreachable", 0, {"grasps": float(len(grasps))}), None, T_world_obj
     g, q_pre, _ = chosen
     log.info("grasp %d of %d: width %.3f m, approach %s", next(i for i, x in enumerate(grasps) if x is g) + 1,

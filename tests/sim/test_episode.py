@@ -346,3 +346,68 @@ def test_the_closed_loop_steps_to_a_later_predicted_pose_when_the_next_is_out_of
     moved = handle.ee_pose()[:3, 3] - start[:3, 3]
     assert np.allclose(moved, [0.03, 0.0, 0.0], atol=5e-3)
     world.close()
+
+
+class Resampled:
+    """A policy whose next sample is ``pred`` (its only call: the resample)."""
+
+    def __init__(self, pred):
+        self.pred, self.calls = pred, 0
+
+    def predict(self, rel):
+        self.calls += 1
+        return self.pred, 0.0
+
+
+def test_out_of_reach_the_policy_is_asked_for_another_horizon(place):
+    """Every pose of the first horizon 30 m away: without resampling the hand stays; with it, the policy's
+    next sample (3 cm along x) is taken."""
+    from plugins.sim.episode import Limits, step_or_resample
+    from plugins.sim.recorder import Recorder
+    from plugins.sim.world import SimWorld
+    from tests.robot.gantry import GantryRobot
+
+    task, _, _ = place
+    robot = GantryRobot()
+    world = SimWorld(task, robot=robot)
+    handle = robot.bind(world.model, world.data)
+    handle.reset()
+    world.settle(0.2)
+    T_obj = handle.ee_pose() @ se3.trans(z=0.05)
+    far = np.stack([se3.trans(30.0, 30.0, 0.0) @ T_obj] * 4)
+    near = np.stack([se3.trans(0.03 * (k + 1)) @ T_obj for k in range(4)])
+    rec = Recorder(world, record=False)
+    start = handle.ee_pose()
+    policy = Resampled(near)
+    assert not step_or_resample(rec, handle, policy, T_obj, np.eye(4), T_obj, far, Limits(resample=0))
+    assert policy.calls == 0 and np.linalg.norm(handle.ee_pose()[:3, 3] - start[:3, 3]) < 2e-3
+    assert step_or_resample(rec, handle, policy, T_obj, np.eye(4), T_obj, far, Limits(resample=2))
+    assert policy.calls == 1
+    assert np.allclose(handle.ee_pose()[:3, 3] - start[:3, 3], [0.03, 0.0, 0.0], atol=5e-3)
+    world.close()
+
+
+class FarFirstPlan(KeyframePolicy):
+    """The oracle, but every prediction of the first ``far_calls`` sends the object 3 m away (a first
+    plan no grasp can carry along)."""
+
+    def __init__(self, task, far_calls: int):
+        super().__init__(task)
+        self.far_calls, self.total = far_calls, 0
+
+    def predict(self, rel):
+        self.total += 1
+        if self.total <= self.far_calls:
+            return np.stack([se3.trans(3.0, 3.0, 0.5) @ rel] * 4), 0.0
+        return super().predict(rel)
+
+
+def test_a_plan_no_grasp_can_carry_is_sampled_again(place, grasp):
+    """The first open-loop plan (3 m away) leaves no grasp carriable: without resampling the episode
+    fails ik_unreachable; with it, the next plan (the oracle's) chooses a grasp and the episode succeeds."""
+    task, meshes, prompts = place
+    steps = 40  # the oracle needs ~30 steps; a plan that is never done asks the policy this many times
+    ep = run(task, meshes, prompts, FarFirstPlan(task, far_calls=steps), grasp, max_steps=steps, resample=0)
+    assert (ep.cause, ep.steps) == ("ik_unreachable", 0)
+    ep = run(task, meshes, prompts, FarFirstPlan(task, far_calls=steps), grasp, max_steps=steps, resample=1)
+    assert ep.success, ep.cause
