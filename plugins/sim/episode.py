@@ -109,6 +109,8 @@ def step_or_resample(rec: Recorder, handle: RobotHandle, policy: PolicyRunner, r
         if attempt:
             pred, _ = policy.predict(rel)
         if step_to_predicted(rec, handle, T_world_target, T_world_obj, pred, lim):
+            if attempt:
+                log.info("out of reach: the policy's sample %d of the step reached", attempt + 1)
             return True
     return False
 

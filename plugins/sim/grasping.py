@@ -100,6 +100,8 @@ def attempt_grasp(world, seen: TruthObserver, handle: RobotHandle, policy: Polic
                                          avoid=lambda q: handle.arm_collides(q, [grasp_body, target_body], seen_target),
                                          pass_over=lim.pass_over)
         if chosen:
+            if attempt:
+                log.info("no grasp carried the object along the first plan: plan sample %d did", attempt + 1)
             break
     policy.reset(policy_seed)  # the closed loop starts afresh: the first step repeats the first plan's first
     if not grasps:
