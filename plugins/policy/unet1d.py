@@ -223,7 +223,7 @@ class ConditionalUnet1D(nn.Module):
     def keep_live_taps(self, horizon: int, input_dim: int, global_cond_dim: int) -> None:
         """Drop every kernel tap that meets only padding at ``horizon``, after the weights were drawn
         (so they are drawn as for the whole kernel). At H = 4 the deeper levels run at lengths 2 and 1,
-        and the dropped taps are 55% of the weights: they never touch an output, but the optimiser and
+        and the dropped taps are 57% of the weights: they never touch an output, but the optimiser and
         the EMA would update them every step and the checkpoint would keep them."""
         convs = [m for m in self.modules() if isinstance(m, ShortConv1d)]
         seen: dict[ShortConv1d, set[int]] = {}
