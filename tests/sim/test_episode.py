@@ -320,20 +320,26 @@ def test_closed_loop_starts_from_a_reset_policy(place, grasp, monkeypatch):
     assert before[-1] == "reset", before  # ... and the loop starts as after a reset
 
 
-def test_the_closed_loop_steps_to_a_later_predicted_pose_when_the_next_is_out_of_reach(place):
-    """The first two predicted poses 30 m away (not even a quarter step reaches), the third 3 cm along x:
-    with ``pass_over`` 2 the hand goes to the third (the object's change, carried on the hand); with less, it does not move at all."""
-    from plugins.sim.episode import Limits, step_to_predicted
-    from plugins.sim.recorder import Recorder
+def gantry_at_home(task):
+    """The task's world with the gantry at home, settled: ``(world, handle)``."""
     from plugins.sim.world import SimWorld
     from tests.robot.gantry import GantryRobot
 
-    task, _, _ = place
     robot = GantryRobot()
     world = SimWorld(task, robot=robot)
     handle = robot.bind(world.model, world.data)
     handle.reset()
     world.settle(0.2)
+    return world, handle
+
+
+def test_the_closed_loop_steps_to_a_later_predicted_pose_when_the_next_is_out_of_reach(place):
+    """The first two predicted poses 30 m away (not even a quarter step reaches), the third 3 cm along x:
+    with ``pass_over`` 2 the hand goes to the third (the object's change, carried on the hand); with less, it does not move at all."""
+    from plugins.sim.episode import Limits, step_to_predicted
+    from plugins.sim.recorder import Recorder
+
+    world, handle = gantry_at_home(place[0])
     T_obj = handle.ee_pose() @ se3.trans(z=0.05)  # the object held 5 cm ahead of the fingers
     far = se3.trans(30.0, 30.0, 0.0) @ T_obj
     pred = np.stack([far, far, se3.trans(0.03) @ T_obj, se3.trans(0.06) @ T_obj])
@@ -364,15 +370,8 @@ def test_out_of_reach_the_policy_is_asked_for_another_horizon(place):
     next sample (3 cm along x) is taken."""
     from plugins.sim.episode import Limits, step_or_resample
     from plugins.sim.recorder import Recorder
-    from plugins.sim.world import SimWorld
-    from tests.robot.gantry import GantryRobot
 
-    task, _, _ = place
-    robot = GantryRobot()
-    world = SimWorld(task, robot=robot)
-    handle = robot.bind(world.model, world.data)
-    handle.reset()
-    world.settle(0.2)
+    world, handle = gantry_at_home(place[0])
     T_obj = handle.ee_pose() @ se3.trans(z=0.05)
     far = np.stack([se3.trans(30.0, 30.0, 0.0) @ T_obj] * 4)
     near = np.stack([se3.trans(0.03 * (k + 1)) @ T_obj for k in range(4)])
