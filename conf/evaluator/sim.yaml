@@ -9,3 +9,4 @@ reanchor_after: 3      # held: the grasp is measured again once the camera sees 
 grasp_attempts: 3      # fingers closed on nothing (the gripper senses it): open, back off along the approach and grasp again, another way; this many tries in all
 pass_over: 3           # a predicted pose out of reach: the hand goes to a later one of the horizon, up to this many passed over (also when choosing the grasp, if no grasp carries the object along the whole plan)
 resample: 2            # no pose of the horizon in reach: the policy samples another horizon from the same observation (new noise), this many times, before the episode fails ik_unreachable
+workers: 2             # processes running episodes at once (an episode depends on (seed, i) alone: the same results in any number)

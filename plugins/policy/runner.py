@@ -90,6 +90,19 @@ class SpotRunner(PolicyRunner):
         self._compiled = self.sampler.compiled(self.n_obs_steps, self.horizon)
         self.reset(seed)
 
+    def __getstate__(self) -> dict:
+        """Pickled (to an evaluator's worker process) without its traced graph, which TorchScript cannot
+        pickle: it is traced again when loaded, under the torch thread count it ran with. An episode
+        starts with ``reset``, so the sampling noise's state need not travel."""
+        return {"net": self.net, "normalizer": self.normalizer, "scheduler": self.scheduler,
+                "horizon": self.horizon, "n_obs_steps": self.n_obs_steps, "device": str(self.device),
+                "threads": torch.get_num_threads()}
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        torch.set_num_threads(state.pop("threads"))
+        self.__init__(**state)
+
     @classmethod
     def from_checkpoint(cls, path: str, device="cpu") -> "SpotRunner":
         ck = checkpoint.load(path)

@@ -35,8 +35,10 @@ def antipodal(**overrides) -> GraspPlugin:
 
 
 def evaluator(**overrides):
-    """evaluator=sim; observing the simulator's poses unless told (``observe="camera"``)."""
-    return registry.load("evaluator", "sim", **{**conf.options("evaluator", "sim"), "observe": "sim", **overrides})
+    """evaluator=sim; observing the simulator's poses unless told (``observe="camera"``), the episodes in
+    this process unless told (a test's patches do not reach a worker process)."""
+    return registry.load("evaluator", "sim", **{**conf.options("evaluator", "sim"), "observe": "sim", "workers": 1,
+                                                **overrides})
 
 
 def place_task() -> dict:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plugins.evaluator.sim import episode_seed
+from plugins.evaluator.sim import balanced_shards, episode_seed
 from plugins.segmenter.color import ColorSegmenter
 from plugins.sim.scenes import sample_scenes
 from plugins.sim.task import goal_pose, target_pose
@@ -77,6 +77,22 @@ def test_episodes_are_independent_of_the_others_and_their_order(place, grasp):
     assert outcome(alone[1]) == outcome(full[1])
     # the outcomes differ between episodes (other scenes, other noise): the comparison is not vacuous
     assert len({repr(ep.final_error) for ep in full}) == N + 1
+
+    # in two worker processes (two worlds, the policy pickled to each): the same episodes, in order
+    parallel = evaluator(workers=2).evaluate(task, robot, pol, grasp, meshes, prompts, episodes=N + 1, seed=7,
+                                             record_video=True)
+    assert [outcome(ep) for ep in parallel.episodes] == [outcome(ep) for ep in full]
+    assert parallel.video is not None and len(parallel.video) > 10  # the first episode's, from the first worker
+
+
+def test_shards_cover_every_episode_once_in_order_the_recorded_one_lighter():
+    for n, workers in ((20, 2), (7, 3), (2, 2), (1, 2)):
+        for record in (False, True):
+            shards = balanced_shards(list(range(n)), workers, record)
+            assert [i for s in shards for i in s] == list(range(n)) and all(shards)
+            assert len(shards) == min(n, workers)
+    plain, recorded = balanced_shards(list(range(20)), 2, False), balanced_shards(list(range(20)), 2, True)
+    assert [len(s) for s in plain] == [10, 10] and len(recorded[0]) < len(recorded[1])
 
 
 def test_episode_seed():
