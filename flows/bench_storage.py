@@ -1,7 +1,7 @@
 """``python -m flows.bench_storage``: what storing depth packed (log-quantised) costs and saves, on generated videos.
 
 Per video: the cache entry's size (zlib, as ``flows.store.ArtifactStore`` writes it) of the depth model's
-output and of the calibrated depth, in float32 and as stored (``registry.artifacts.PackedDepth``), and the calibrated depth's AbsRel
+output and of the calibrated depth, in float32 and as stored (``registry.codecs.PackedDepth``), and the calibrated depth's AbsRel
 against the truth from the float32 and from the stored depth (the error the packing adds, next to the error
 the depth has anyway). ``--state-dir DIR`` prints the cache table of a state directory as well.
 

@@ -56,7 +56,7 @@ def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
                               params["eval_task"], {**params["eval"], "record_video": True, "only": [i]})
         path = None
         if res.video is not None:
-            path = write_video(res.video, videos / f"{cfg.task.name}_{res.robot}_episode{i:03d}.mp4")
+            path = write_video(res.video, videos / f"{cfg.task.name}_{res.robot}_episode{i:03d}.mp4", res.video_fps)
         results.append((i, res.episodes[0], path))
     return results
 

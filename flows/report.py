@@ -64,7 +64,7 @@ def plot_trajectories(demos: list, keep: list[bool], path: Path) -> Path:
     return path
 
 
-def write_video(frames: np.ndarray, path: Path, fps: float = 20) -> Path:
+def write_video(frames: np.ndarray, path: Path, fps: float) -> Path:
     import imageio.v2 as imageio
 
     imageio.mimwrite(path, list(frames), fps=fps, quality=7, macro_block_size=16)
@@ -160,7 +160,7 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
                                          lambda p: plot_trajectories(refs["demos"].load(), verdict.keep, p))))
         if result.video is not None and len(result.video):
             mlflow.log_artifact(str(rendered(refs["evaluate"], ".rollout.mp4", outdir / "rollout.mp4",
-                                             lambda p: write_video(result.video, p))))
+                                             lambda p: write_video(result.video, p, result.video_fps))))
         with open(outdir / "episodes.md", "w") as f:
             f.write("| episode | success | cause | steps |\n|---:|---|---|---:|\n")
             for i, e in enumerate(result.episodes):

@@ -79,6 +79,12 @@ def _parse(source: str) -> ast.AST:
         return ast.parse(source)
 
 
+@lru_cache(maxsize=None)
+def _imports_of(module_name: str, source: str, is_pkg: bool, tops: tuple[str, ...]) -> frozenset[str]:
+    """``_imports`` of a module's source, memoised by that source (as ``_code_text``)."""
+    return frozenset(_imports(module_name, _parse(source), is_pkg, tops))
+
+
 class CodeHashError(RuntimeError):
     """A module whose source cannot be read cannot be keyed: the cache would go stale silently."""
 
@@ -91,9 +97,12 @@ def _module_file(module_name: str) -> str:
     return spec.origin
 
 
+@lru_cache(maxsize=None)
 def _code_text(source: str) -> str:
     """The code of a module without comments and docstrings (``ast.unparse`` drops comments; docstrings
-    are removed from the tree first), so a change of wording does not invalidate the cache."""
+    are removed from the tree first), so a change of wording does not invalidate the cache. Memoised by
+    the source itself (never stale): every plugin's hash reads the shared modules again, and parsing
+    them was most of an identical rerun's keying."""
     tree = _parse(source)
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -169,7 +178,7 @@ def code_hash(module_name: str) -> str:
             raise CodeHashError(f"cannot read the source of module '{name}' ({path}): {e}") from None
         texts[name] = _code_text(source)
         is_pkg = path.endswith("__init__.py")
-        todo.extend(_imports(name, _parse(source), is_pkg, tops) - texts.keys())
+        todo.extend(_imports_of(name, source, is_pkg, tops) - texts.keys())
     digest = hashlib.sha256()
     for name in sorted(texts):
         digest.update(name.encode() + b"\0" + texts[name].encode() + b"\0")

@@ -99,6 +99,7 @@ class SimEvaluator(EvaluatorPlugin):
         handle = robot.bind(world.model, world.data)
         starts = sample_scenes(task, episodes, held_out=True, seed=seed)
         results, video = [], None
+        fps = Recorder(world, record=False).fps
         bar = tqdm(indices, desc=f"evaluate {task['name']} on {robot.label}", unit="episode")
         try:
             for i in bar:
@@ -112,7 +113,7 @@ class SimEvaluator(EvaluatorPlugin):
                 log.info("episode %d: %s%s", i, "success" if ep.success else "failure: ", ep.cause)
         finally:
             world.close()
-        return EvalResult(robot=robot.label, episodes=results, video=video)
+        return EvalResult(robot=robot.label, episodes=results, video=video, video_fps=fps)
 
     def _in_workers(self, task, robot, policy, grasp, meshes, prompts, episodes, seed, record_video, indices,
                     segmenter, tracker) -> EvalResult:
@@ -128,4 +129,5 @@ class SimEvaluator(EvaluatorPlugin):
             delayed(one.evaluate)(task, robot, policy, grasp, meshes, prompts, episodes, seed,
                                   record_video and k == 0, shard, segmenter, tracker)
             for k, shard in enumerate(shards))
-        return EvalResult(robot=parts[0].robot, episodes=[e for p in parts for e in p.episodes], video=parts[0].video)
+        return EvalResult(robot=parts[0].robot, episodes=[e for p in parts for e in p.episodes],
+                          video=parts[0].video, video_fps=parts[0].video_fps)

@@ -16,6 +16,11 @@ class Recorder:
         self.phase = ""
         self._n = 0
 
+    @property
+    def fps(self) -> float:
+        """The video's frame rate: one frame every ``every`` physics steps."""
+        return 1.0 / (self.every * float(self.world.model.opt.timestep))
+
     def step(self) -> None:
         self.world.step()
         self._n += 1

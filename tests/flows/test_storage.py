@@ -5,7 +5,8 @@ import numpy as np
 
 from flows import steps
 from flows.store import ArtifactStore
-from registry.artifacts import DEPTH_STEP, DepthVideo
+from registry.artifacts import DepthVideo
+from registry.codecs import DEPTH_STEP
 
 
 def _depth(rng) -> np.ndarray:
