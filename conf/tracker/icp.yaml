@@ -18,4 +18,5 @@ retry_every: 4         # while lost, registration from scratch is tried on every
 max_turn_deg: 10.0    # per frame since the last good one: how far tracking or a re-registration may turn (no flips to a twin)
 hold_tie: 0.03        # frame to frame: the expected orientation is kept unless a turn fits this much better
 hold_iterations: 3    # ... after so many ICP steps from it
+reach_deg: 45.0       # re-registration: grid starts whose coarse pass ends this far beyond that bound are dropped (the fine pass turns < 30 deg)
 upright_deg: 25.0     # first registration: fits with the mesh's up this near the capture's are preferred (the object rests as captured; 0: off)

@@ -18,7 +18,8 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
           rim_quantile: float, voxel: float, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Occupancy grid (bool, x y z) of the mirrored solid in the mesh frame, and its first voxel's centre."""
     local = local[local[:, 2] > -0.01]  # nothing below the support plane
-    x0 = mirror_plane(local, rim_quantile)
+    round_x = round_axis_x(local)
+    x0 = round_x if round_x is not None else mirror_plane(local, rim_quantile)
     lo = np.array([local[:, 0].min(), local[:, 1].min(), 0.0]) - 2 * voxel
     lo[2] = 0.5 * voxel  # the lowest voxel centres half a voxel up: the surface's bottom on the plane
     # far enough back for the mirror image, and for every seen point (the mirror may be refused)
@@ -32,6 +33,8 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     mirrored[:, 0] = 2 * x0 - mirrored[:, 0]
     both = seen & visible_solid(mirrored, depth, mask, K, T_cam_mesh, tol).reshape(shape)
     if explains(both, local, lo, voxel) >= MIRROR_KEEPS:
+        if round_x is not None:  # a cup or a jug: its inside, hidden behind the near rim, is empty
+            both &= ~hidden_inside(seen_points(depth, mask, K, T_cam_mesh), x0, lo, shape, voxel)[:, :, None]
         return both, lo
     # the mirror must not cut away what was seen (a flat or lopsided object is not symmetric about it):
     # then the solid is what the view allows, bounded behind by the support plane and a thickness
@@ -75,9 +78,28 @@ def seen_points(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, T_cam_mesh: 
 
 def opening(cells: np.ndarray) -> int:
     """Cells the footprint encloses without covering: a container's inside, hidden behind its near rim."""
+    return int(opening_cells(cells).sum())
+
+
+def hidden_inside(pts: np.ndarray, x0: float, lo: np.ndarray, shape, voxel: float) -> np.ndarray:
+    """The (x, y) cells a round body's footprint (its seen points', with their mirror image about x = x0)
+    encloses without covering: a container's inside; none for a closed body (``OPENING_CELLS``)."""
+    cells = footprint(pts, lo, shape, voxel)
+    i = np.arange(shape[0])
+    j = np.round((2 * x0 - (lo[0] + i * voxel) - lo[0]) / voxel).astype(int)  # the mirror's cell of each row
+    ok = (j >= 0) & (j < shape[0])
+    mirrored = np.zeros_like(cells)
+    mirrored[i[ok]] = cells[j[ok]]
+    both = cells | mirrored
+    inside = opening_cells(both)
+    return inside if inside.sum() >= OPENING_CELLS else np.zeros_like(both)
+
+
+def opening_cells(cells: np.ndarray) -> np.ndarray:
+    """The cells ``cells`` enclose without covering."""
     import scipy.ndimage as ndi
 
-    return int((ndi.binary_fill_holes(cells) & ~cells).sum())
+    return ndi.binary_fill_holes(cells) & ~cells
 
 
 def column_tops(local: np.ndarray, lo: np.ndarray, shape, voxel: float) -> np.ndarray:
@@ -113,10 +135,67 @@ def explains(occ: np.ndarray, points: np.ndarray, lo: np.ndarray, voxel: float) 
     return float(hits.mean()) if len(points) else 0.0
 
 
+ROUND_BAND = 0.01  # metres: the height of the slices a round body's circles are fitted to
+ROUND_TOL = 0.003  # metres: a point this near a slice's circle is on it (a mug's handle is not)
+ROUND_RMS = 0.0015  # metres: the largest RMS of the points on it, for the slice to count as round ...
+ROUND_ON = 0.7  # ... the least share of the slice's points on it ...
+ROUND_ARC_DEG = 100.0  # ... and the least angle of the circle they span
+ROUND_SLICES = 0.9  # the share of slices that must be round: a body of revolution (a mug's handle is not)
+
+
+def circle_fit(xy: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """The least-squares circle through 2-D points (Kasa's algebraic fit), refitted on the points within
+    ``ROUND_TOL`` of it so that a mug's handle does not pull it: centre, radius, and which points are on it."""
+    on = np.ones(len(xy), dtype=bool)
+    for _ in range(3):
+        A = np.column_stack([xy[on], np.ones(on.sum())])
+        sol = np.linalg.lstsq(A, (xy[on] ** 2).sum(axis=1), rcond=None)[0]
+        c = 0.5 * sol[:2]
+        r = float(np.sqrt(max(sol[2] + c @ c, 0.0)))
+        on = np.abs(np.linalg.norm(xy - c, axis=1) - r) <= ROUND_TOL
+        if on.sum() < 3:
+            break
+    return c, r, on
+
+
+def arc_deg(xy: np.ndarray, c: np.ndarray) -> float:
+    """The angle (deg) of the circle about ``c`` that the points span: 360 less the widest empty gap."""
+    ang = np.sort(np.degrees(np.arctan2(xy[:, 1] - c[1], xy[:, 0] - c[0])))
+    gaps = np.diff(np.concatenate([ang, ang[:1] + 360.0]))
+    return float(360.0 - gaps.max())
+
+
+def round_axis_x(local: np.ndarray) -> float | None:
+    """x of a round body's vertical axis, or None when it is not round: the seen side of a cylinder, cup or
+    bowl is an arc in each horizontal slice, and the mirror plane of its back belongs at the arc's centre.
+    The silhouette's edge points lie in front of that centre (the mask's eroded edge and a circle's slant
+    there put them 1-2 cm forward on a 3 cm radius), so the mirror through them squashed round bodies, and
+    a squashed one is not recognised as symmetric about its axis. A slice counts when most of its points
+    lie on a circle (``ROUND_ON``, ``ROUND_RMS``) whose diameter is about their width and whose arc they
+    span for ``ROUND_ARC_DEG`` or more; nearly every slice must (``ROUND_SLICES``): a mug's body is round
+    but its handle is not, and its mesh registered 9 deg off with the mirror through the body's axis."""
+    z = local[:, 2]
+    bands = np.arange(z.min() + ROUND_BAND, z.max() - ROUND_BAND, ROUND_BAND)  # the rims apart
+    xs = []
+    for lo in bands:
+        xy = local[(z >= lo) & (z < lo + ROUND_BAND), :2]
+        if len(xy) < 30:
+            continue
+        c, r, on = circle_fit(xy)
+        if on.sum() < max(ROUND_ON * len(xy), 3):
+            continue
+        rms = float(np.sqrt(np.mean((np.linalg.norm(xy[on] - c, axis=1) - r) ** 2)))
+        width = float(np.ptp(xy[on, 1]))
+        if rms <= ROUND_RMS and arc_deg(xy[on], c) >= ROUND_ARC_DEG and 0.8 <= 2 * r / max(width, 1e-9) <= 1.35:
+            xs.append(c[0])
+    return float(np.median(xs)) if len(xs) >= max(ROUND_SLICES * len(bands), 2) else None
+
+
 def mirror_plane(local: np.ndarray, side: float) -> float:
-    """x of the mirror plane: where the object is widest across the view, its silhouette's left and right
-    edges lie (the points in the outer ``1 - side`` of its width); for a body symmetric about that plane
-    they sit on it. (The far rim of an open top is seen too, so the farthest points would put it too far.)"""
+    """x of the mirror plane of a body that is not round (``round_axis_x``): where the object is widest
+    across the view, its silhouette's left and right edges lie (the points in the outer ``1 - side`` of its
+    width); for a body symmetric about that plane they sit on it. (The far rim of an open top is seen too,
+    so the farthest points would put it too far.)"""
     y = local[:, 1]
     mid, half = 0.5 * (y.min() + y.max()), 0.5 * (y.max() - y.min())
     edge = np.abs(y - mid) >= side * half

@@ -7,7 +7,9 @@ frame, are registered to points sampled on the object's mesh (the model, in its 
   scored by its agreement with the depth (observed points on the model, model points in front of the
   observed surface) and the mask (IoU of the model's silhouette); ties go to the orientation nearest the
   mesh's reference pose (where the stereo capture saw it), so a symmetric object is registered the same
-  way in every video. A track's first registration (a video's frame 0, an episode's start) assumes the
+  way in every video. Back after a loss only fits within a turn bound of the last pose count: a start
+  whose wide first pass ends more than ``reach_deg`` beyond it (the fine pass turns a fit < 30 deg) is
+  not refined further. A track's first registration (a video's frame 0, an episode's start) assumes the
   object rests as captured: the mesh's up within ``upright_deg`` of the reference's, every 15 deg of turn
   about it, preferred over any fit within ``tie`` of it (a closed mug's mesh fits as well upside down);
 * tracking: ICP from the previous pose (and a constant-velocity prediction), coarse then fine. ICP slides
@@ -112,6 +114,20 @@ class ObjectTracker:
             reg.ICPConvergenceCriteria(max_iteration=iterations, relative_fitness=1e-5, relative_rmse=1e-5))
         return se3.inv(np.asarray(result.transformation))
 
+    def refine(self, obs, T_cam_obj: np.ndarray, dists: tuple[float, ...]) -> np.ndarray:
+        """ICP coarse to fine over the correspondence distances ``dists``. Stages of the same distance run as
+        one call with their iterations added: a call's set-up (open3d builds the model's KD-tree on every
+        call) costs about as much as 20 iterations, and the defaults' last two distances are equal."""
+        stages: list[list] = []
+        for d in dists:
+            if stages and stages[-1][0] == d:
+                stages[-1][1] += self.o.iterations
+            else:
+                stages.append([d, self.o.iterations])
+        for d, iterations in stages:
+            T_cam_obj = self.icp(obs, T_cam_obj, d, iterations)
+        return T_cam_obj
+
     def assess(self, obs, T_cam_obj: np.ndarray, mask: np.ndarray, depth: np.ndarray | None = None) -> Fit:
         pts = np.asarray(obs.points)
         in_obj = se3.apply(se3.inv(T_cam_obj), pts)
@@ -121,11 +137,12 @@ class ObjectTracker:
         plane[near] = np.abs(np.einsum("ij,ij->i", in_obj[near] - self.model.points[j[near]],
                                        self.model.normals[j[near]]))
         fitness = float((plane < self.o.inlier).mean())
-        sil = self.model.silhouette(T_cam_obj, self.K, self.shape)
-        m = mask.astype(bool)
-        inter = float((sil & m).sum())
-        coverage = inter / max(float(m.sum()), 1.0)
-        iou = inter / max(float((sil | m).sum()), 1.0)
+        sil, (v0, u0) = self.model.silhouette_window(T_cam_obj, self.K, self.shape)
+        m = np.asarray(mask, dtype=bool)
+        n_mask = float(np.count_nonzero(m))
+        inter = float(np.count_nonzero(sil & m[v0:v0 + sil.shape[0], u0:u0 + sil.shape[1]]))
+        coverage = inter / max(n_mask, 1.0)
+        iou = inter / max(n_mask + float(np.count_nonzero(sil)) - inter, 1.0)
         free = 0.0
         if depth is not None:  # model points seen in front of the observed surface cannot be there
             P = se3.apply(T_cam_obj, self.model.points)
@@ -158,8 +175,7 @@ class ObjectTracker:
             starts = [self.T] if self.T_before is None else [self.T @ se3.inv(self.T_before) @ self.T, self.T]
         fits = []
         for T in starts:
-            for dist in (self.o.track_dist, self.o.track_dist / 3, self.o.inlier * 2):
-                T = self.icp(obs, T, dist, self.o.iterations)
+            T = self.refine(obs, T, (self.o.track_dist, self.o.track_dist / 3, self.o.inlier * 2))
             fits.append(self.assess(obs, T, mask, depth))
         best = max(fits, key=lambda f: f.agreement)
         if self.o.hold_tie <= 0 or (guess is None and self.T_before is None):
@@ -210,23 +226,24 @@ class ObjectTracker:
             grid += [se3.make(R, base - R @ (self.model.centre * [1.0, 1.0, 0.0])) for R in resting_orientations(self.reference_rotation())]
         near = list(extra or []) + ([] if self.model.reference is None else [np.asarray(self.model.reference)])
         coarse = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_filter(pts, 2 * self.o.voxel)))
+        bounded = prefer is not None and max_turn_deg < 180.0
         fits = []
-        for T0, far in [(T, False) for T in near] + [(T, True) for T in grid]:
-            T = T0
-            if far:  # a grid start may be far off: a wide first pass on a sparser cloud
-                T = self.icp(coarse, T, max(0.5 * self.model.radius, 4 * self.o.inlier), self.o.iterations)
-            T = self.icp(obs, T, self.o.track_dist / 3 if not far else self.o.inlier * 2, self.o.iterations)
-            if not far:
-                T = self.icp(obs, T, self.o.inlier * 2, self.o.iterations)
+        for T in near:
+            T = self.refine(obs, T, (self.o.track_dist / 3, self.o.inlier * 2))
+            fits.append(self.assess(obs, T, mask, depth))
+        for T in grid:  # a grid start may be far off: a wide first pass on a sparser cloud
+            T = self.icp(coarse, T, max(0.5 * self.model.radius, 4 * self.o.inlier), self.o.iterations)
+            if bounded and _turn_deg(prefer, T[:3, :3]) > max_turn_deg + self.o.reach_deg:
+                continue  # the fine pass turns a coarse fit far less than this: it cannot end within the bound
+            T = self.icp(obs, T, self.o.inlier * 2, self.o.iterations)
             fits.append(self.assess(obs, T, mask, depth))
         if resting:
             fits = self.upright_if_close(fits)
         fits = self.polish(obs, mask, depth, fits)
         if resting:
             fits = self.upright_if_close(fits)
-        if prefer is not None and max_turn_deg < 180.0:
-            fits = [f for f in fits if np.degrees(Rotation.from_matrix(prefer.T @ f.T_cam_obj[:3, :3]).magnitude())
-                    <= max_turn_deg]
+        if bounded:
+            fits = [f for f in fits if _turn_deg(prefer, f.T_cam_obj[:3, :3]) <= max_turn_deg]
             if not fits:
                 return None
         best = max(f.score for f in fits)
@@ -295,3 +312,7 @@ class ObjectTracker:
             return None, 0.0 if fit is None else fit.confidence, False
         self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True
+
+
+def _turn_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    return float(np.degrees(Rotation.from_matrix(Ra.T @ Rb).magnitude()))

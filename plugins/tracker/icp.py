@@ -16,7 +16,7 @@ from registry.options import check
 
 
 class IcpTracker(TrackerPlugin):
-    version = "5"
+    version = "6"
 
     @dataclass(frozen=True)
     class Options:
@@ -37,6 +37,7 @@ class IcpTracker(TrackerPlugin):
         max_turn_deg: float = 10.0  # per frame since the last good one: how far tracking or a re-registration may turn
         hold_tie: float = 0.03  # frame to frame: the expected orientation is kept unless a turn fits this much better
         hold_iterations: int = 3  # ... after so many ICP steps from it
+        reach_deg: float = 45.0  # re-registration: grid starts whose coarse pass ends this far beyond the turn bound are dropped
         upright_deg: float = 25.0  # first registration: fits with the mesh's up this near the capture's are preferred (0: off)
 
         def __post_init__(self):
@@ -44,6 +45,7 @@ class IcpTracker(TrackerPlugin):
                 check(getattr(self, k) >= 1, k, f"must be >= 1, got {getattr(self, k)}")
             for k in ("voxel", "inlier", "track_dist", "max_turn_deg"):
                 check(getattr(self, k) > 0, k, f"must be > 0 (metres), got {getattr(self, k)}")
+            check(self.reach_deg > 0, "reach_deg", f"must be > 0 (degrees), got {self.reach_deg}")
             check(0.0 <= self.min_confidence < 1.0, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
             check(self.tie >= 0, "tie", f"must be >= 0, got {self.tie}")
             check(self.erode_px >= 0, "erode_px", f"must be >= 0, got {self.erode_px}")

@@ -88,20 +88,35 @@ class Model:
 
     def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         """The mesh's projected silhouette (H x W bool) at a pose."""
+        img = np.zeros(shape, dtype=bool)
+        win, (v0, u0) = self.silhouette_window(T_cam_obj, K, shape)
+        img[v0:v0 + win.shape[0], u0:u0 + win.shape[1]] = win
+        return img
+
+    def silhouette_window(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]
+                          ) -> tuple[np.ndarray, tuple[int, int]]:
+        """The silhouette within its bounding box in the image, and the box's top-left pixel (v, u): the
+        same pixels as ``silhouette`` without touching the rest of the frame (the tracker scores a few
+        thousand poses a video)."""
         verts, faces = self.outline
         v = se3.apply(T_cam_obj, verts)
-        img = np.zeros(shape, dtype=np.uint8)
         z = v[:, 2]
         if (z <= 1e-3).any():
-            return img.astype(bool)
+            return np.zeros((0, 0), dtype=bool), (0, 0)
         uv = np.column_stack([K[0, 0] * v[:, 0] / z + K[0, 2], K[1, 1] * v[:, 1] / z + K[1, 2]])
+        lo = np.clip(np.floor(uv.min(0)).astype(int) - 1, 0, [shape[1], shape[0]])
+        hi = np.clip(np.ceil(uv.max(0)).astype(int) + 2, 0, [shape[1], shape[0]])
+        if (hi <= lo).any():  # wholly outside the image
+            return np.zeros((0, 0), dtype=bool), (0, 0)
+        img = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), dtype=np.uint8)
         tri = uv[faces]
         e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
         front = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 0  # a closed mesh's front faces cover it
-        # one triangle at a time: fillPoly over many would cancel where they overlap (even-odd rule)
-        for t in np.round(tri[front] * 4).astype(np.int32):  # 2 bits of sub-pixel precision
+        # one triangle at a time: fillPoly over many would cancel where they overlap (even-odd rule);
+        # rounded to 2 bits of sub-pixel precision, then moved by whole pixels into the window
+        for t in np.round(tri[front] * 4).astype(np.int32) - 4 * lo.astype(np.int32):
             cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=2)
-        return img.astype(bool)
+        return img.astype(bool), (int(lo[1]), int(lo[0]))
 
 
 def coarse(tm, max_faces: int) -> tuple[np.ndarray, np.ndarray]:

@@ -135,3 +135,30 @@ def test_a_low_object_is_solid_under_its_seen_top_and_an_open_one_stays_hollow(s
             errors[n] = mesh_quality({n: mesh}, {})["mesh_volume_err"]
     assert errors["green book"] < 0.1, errors
     assert max(errors.values()) < 0.3, errors
+
+
+def test_a_round_jug_is_completed_about_its_axis_and_a_mug_with_its_handle_is_not(scene_of):
+    """The mirror through the silhouette's edge points sat 1.5 cm in front of a round body's axis: the
+    pitcher came out 4.5 cm deep for its 6 cm, so its mesh had no axis of symmetry and its tracked turn
+    about it was noise in every demonstration. Through the centre of its slices' circles it is as deep
+    as it is wide, and symmetric; the mug, whose handle the view shows, keeps the mirror of its rim."""
+    from plugins.mesh import solid
+    from plugins.mesh.rgbd import RgbdMesh
+    from registry import symmetry
+
+    task, cap, prompts, _ = scene_of("pour")
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    jug = RgbdMesh().reconstruct(cap, masks, prompts.grasp)
+    jug.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    depth_x, width_y = jug.to_trimesh().extents[:2]
+    assert abs(depth_x / width_y - 1) < 0.1, (depth_x, width_y)
+    assert symmetry.find_axis(jug.vertices, jug.faces) is not None
+    assert mesh_quality({jug.name: jug}, {})["mesh_chamfer_m"] < 0.0045
+
+    task, cap, prompts, _ = scene_of("place")
+    masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+    plugin = RgbdMesh()
+    K = np.asarray(cap.camera.K, float)
+    mug = plugin.reconstruct(cap, masks, prompts.grasp)
+    pts = se3.apply(se3.inv(mug.T_cam_mesh), plugin.observed_points(cap, masks.of(prompts.grasp, 0), K, prompts.grasp))
+    assert solid.round_axis_x(pts) is None

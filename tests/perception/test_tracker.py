@@ -2,6 +2,7 @@
 loss and recovery."""
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from plugins.depth.sim import SimDepth
 from plugins.segmenter.sim import truth_masks
@@ -123,3 +124,99 @@ def test_a_resting_mug_registers_upright_on_its_reconstructed_mesh():
         errs.append(np.degrees(se3.distance(T, gt)[1]))
     assert max(up_errs) < 15.0, np.round(up_errs, 1)
     assert np.median(errs) < 20.0, np.round(errs, 1)
+
+
+def _full_frame_silhouette(model, T, K, shape):
+    """The silhouette drawn on the whole frame, one front face at a time (the reference for the window)."""
+    import cv2
+
+    verts, faces = model.outline
+    v = se3.apply(T, verts)
+    uv = np.column_stack([K[0, 0] * v[:, 0] / v[:, 2] + K[0, 2], K[1, 1] * v[:, 1] / v[:, 2] + K[1, 2]])
+    tri = uv[faces]
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    img = np.zeros(shape, np.uint8)
+    for t in np.round(tri[(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 0] * 4).astype(np.int32):
+        cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=2)
+    return img.astype(bool)
+
+
+def test_the_silhouette_window_is_the_full_frame_silhouette(place_video):
+    """Scored within its bounding box only, the silhouette has the same pixels as drawn on the whole
+    frame: in view, and cut by each edge of the image."""
+    cap, prompts, meshes, video, depth, masks = place_video
+    tracker = IcpTracker().follow(meshes[prompts.objects[0]], cap.camera)
+    T0 = true_pose(cap, "grasp", 0)
+    K, shape = tracker.K, tracker.shape
+    x, y, z = T0[:3, 3]
+    u, v = K[0, 0] * x / z + K[0, 2], K[1, 1] * y / z + K[1, 2]
+    H, W = shape
+    shifts = [(0, 0), (-u, 0), (W - u, 0), (0, -v), (0, H - v)]  # the origin onto each edge of the image
+    for du, dv in shifts:
+        dx, dy = du * z / K[0, 0], dv * z / K[1, 1]
+        T = T0.copy()
+        T[:2, 3] += (dx, dy)
+        reference = _full_frame_silhouette(tracker.model, T, K, shape)
+        assert reference.sum() > 30, (du, dv)
+        assert np.array_equal(tracker.model.silhouette(T, K, shape), reference), (du, dv)
+    T = T0.copy()
+    T[0, 3] += 2 * W * z / K[0, 0]  # wholly outside
+    assert not tracker.model.silhouette(T, K, shape).any()
+
+
+def _counting_icp(tracker):
+    calls = []
+    icp = tracker.icp
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return icp(*args, **kwargs)
+
+    tracker.icp = counted
+    return calls
+
+
+def test_equal_icp_stages_run_as_one_call(place_video):
+    """Coarse to fine with the last two distances equal: two ICP calls, and a fit as good as the three
+    calls one after the other (they differ by the mug's slide about its axis, which the view leaves open)."""
+    cap, prompts, meshes, video, depth, masks = place_video
+    mug = prompts.objects[0]
+    tracker = IcpTracker().follow(meshes[mug], cap.camera)
+    d, m = depth.depth[20], masks.of(mug)[20]
+    obs = tracker.observe(d, m)
+    gt = se3.inv(cap.camera.T_world_cam) @ video.truth["poses"]["grasp"][20]
+    start = gt @ se3.make(Rotation.from_euler("x", 4, degrees=True).as_matrix(), [0.01, -0.008, 0.005])
+    dists = (0.06, 0.02, 0.02)
+    calls = _counting_icp(tracker)
+    merged = tracker.refine(obs, start, dists)
+    assert len(calls) == 2
+    T = start
+    for dist in dists:
+        T = tracker.icp(obs, T, dist, tracker.o.iterations)
+    a, b = tracker.assess(obs, merged, m, d), tracker.assess(obs, T, m, d)
+    assert a.agreement > 0.8 and a.agreement >= b.agreement - 0.01, (a.agreement, b.agreement)
+    assert se3.distance(merged, gt)[0] < se3.distance(T, gt)[0] + 0.001, (se3.distance(merged, gt), se3.distance(T, gt))
+
+
+def test_a_bounded_reregistration_skips_the_far_starts_and_finds_the_same_pose(place_video):
+    """Back after a loss, only fits within the turn bound of the last pose count: the grid starts whose
+    coarse pass ends far beyond it are not refined. The pose found is the unpruned search's, for under
+    0.7 of its ICP calls."""
+    cap, prompts, meshes, video, depth, masks = place_video
+    mug = prompts.objects[0]
+    gt = se3.inv(cap.camera.T_world_cam) @ video.truth["poses"]["grasp"][40]
+    last = gt @ se3.make(Rotation.from_euler("z", 6, degrees=True).as_matrix(), [0.004, 0.0, 0.0])
+    found, counts = [], []
+    for reach in (45.0, 180.0):
+        tracker = IcpTracker(reach_deg=reach).follow(meshes[mug], cap.camera)
+        d, m = depth.depth[40], masks.of(mug)[40]
+        calls = _counting_icp(tracker)
+        fit = tracker.register(tracker.observe(d, m), m, extra=[last], depth=d, prefer=last[:3, :3],
+                               max_turn_deg=20.0)
+        found.append(fit.T_cam_obj)
+        counts.append(len(calls))
+    dt, dr = se3.distance(found[0], found[1])
+    assert dt < 1e-3 and np.degrees(dr) < 0.5, (dt, np.degrees(dr))
+    assert counts[0] < 0.7 * counts[1], counts  # every start still takes the coarse pass
+    _, err = se3.distance(found[0], gt)
+    assert np.degrees(err) < 10.0, np.degrees(err)
