@@ -76,7 +76,9 @@ def collect(tracking_uri: str, experiment: str, tasks: list[str], robots: list[s
             n = int(float(r["params.eval.episodes"]))
             causes = {c.split(".", 2)[-1]: int(r[c]) for c in df.columns
                       if c.startswith("metrics.failures.") and r[c] == r[c]}
+            kept = r.get("metrics.demos_kept")
             cells[key] = {"ok": round(float(r["metrics.success_rate"]) * n), "n": n, "causes": causes,
+                          "demos": None if kept is None or kept != kept else int(kept),
                           "run": r["run_id"], "commit": r.get("tags.marionette.commit") or "unknown"}
     return cells
 
@@ -98,6 +100,10 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
         lines.append(f"| {robot} | " + " | ".join(row) + f" | {ok}/{n} |")
     if any((t, robot) not in cells for t in tasks for robot in robots):
         lines.append(MISSING)
+    kept = {t: c["demos"] for (t, _), c in sorted(cells.items()) if c.get("demos") is not None}
+    if kept:
+        lines.append("\ndemos kept by the filter (of the task's videos): "
+                     + ", ".join(f"{t} {n}" for t, n in kept.items()))
     lines.append("\nfailures by cause:")
     for (t, robot), c in sorted(cells.items()):
         if c["causes"]:
@@ -109,6 +115,12 @@ def markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
     return "\n".join(lines)
 
 
+def _demos(cell: dict) -> str:
+    """" (n demos)": each swapped stage gives the policy its own demo set."""
+    n = cell.get("demos")
+    return "" if n is None else f" ({n} demo{'' if n == 1 else 's'})"
+
+
 def ablation_markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
     """Task and robot by the one stage swapped for its oracle ("none": every stage real)."""
     stages = ["none", *STAGES]
@@ -116,7 +128,7 @@ def ablation_markdown(cells: dict, tasks: list[str], robots: list[str]) -> str:
              "|---|---|" + "---:|" * len(stages)]
     for t in tasks:
         for robot in robots:
-            row = [f"{c['ok']}/{c['n']}" if (c := cells.get((t, robot, s))) else "-" for s in stages]
+            row = [f"{c['ok']}/{c['n']}{_demos(c)}" if (c := cells.get((t, robot, s))) else "-" for s in stages]
             lines.append(f"| {t} | {robot} | " + " | ".join(row) + " |")
     if any((t, robot, s) not in cells for t in tasks for robot in robots for s in stages):
         lines.append(MISSING)
