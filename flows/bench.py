@@ -98,6 +98,45 @@ def policy_step(checkpoint: Path, calls: int = 300) -> dict[str, float]:
     return out
 
 
+def memory_floor(checkpoint: Path) -> str:
+    """What a policy step costs at least where its weights do not stay in cache: every denoising step
+    reads the trunk's weights once."""
+    from plugins.policy import checkpoint as ck
+
+    steps = ck.load(str(checkpoint)).opts.num_inference_steps
+    mb, gbps = trunk_bytes(checkpoint) / 1e6, streaming_gbps()
+    return (f"the U-Net reads {mb:.1f} MB of weights a denoising step: at the {gbps:.1f} GB/s one core streams "
+            f"from memory here, {steps} steps take at least {steps * mb / gbps:.1f} ms")
+
+
+def trunk_bytes(checkpoint: Path) -> int:
+    """Bytes of weights one denoising step reads: the U-Net but its step and FiLM encoders (those run once
+    a prediction, batched over the DDIM steps)."""
+    from plugins.policy import checkpoint as ck
+
+    unet = ck.load(str(checkpoint)).net.unet
+    once = {id(p) for m in [unet.step_encoder, *(b.cond_encoder for b in unet.blocks)] for p in m.parameters()}
+    return sum(p.numel() * p.element_size() for p in unet.parameters() if id(p) not in once)
+
+
+def streaming_gbps(total_bytes: float = 256e6, calls: int = 3) -> float:
+    """GB/s one core reads weights at when they do not stay in cache: one-row products with 64 matrices
+    that hold ``total_bytes`` together (several times a server's last-level cache), the best of ``calls``."""
+    import torch
+
+    torch.set_num_threads(1)
+    side = int((total_bytes / 64 / 4) ** 0.5)
+    mats = [torch.randn(side, side) for _ in range(64)]
+    x = torch.randn(1, side)
+    best = float("inf")
+    for _ in range(calls + 1):  # the first pass pages them in
+        t0 = time.perf_counter()
+        for m in mats:
+            x @ m
+        best = min(best, time.perf_counter() - t0)
+    return 64 * side * side * 4 / best / 1e9
+
+
 def training_times(state: Path, variants: list[str]) -> list[tuple[str, float, float]]:
     """``(variant, seconds, final loss)``: the default config's policy, then each variant (its options as
     ``policy.`` overrides of the config), trained on the kept demos of the latest run in ``state``."""
@@ -165,10 +204,12 @@ def main(argv: list[str] | None = None) -> None:
         warm = run_job(cwd, a.overrides)
         print("\n## cold run\n" + cold_table)
         print("\n## identical rerun\n" + node_table(latest_run(f"sqlite:///{cwd}/mlflow.db", "marionette")))
-        step = policy_step(latest_checkpoint(cwd / ".marionette"))
+        checkpoint = latest_checkpoint(cwd / ".marionette")
+        step = policy_step(checkpoint)
         print(f"\nprocess wall time: cold {cold:.1f} s, rerun {warm:.1f} s (in {cwd})")
         print(f"policy training (cold run): {cold_run.get('metrics.time.policy', float('nan')):.1f} s; one policy step: "
               f"{step['traced']:.1f} ms traced ({step['eager']:.1f} ms eager)")
+        print(memory_floor(checkpoint))
         print("\n## the cache of the cold run\n" + cache_table(cwd / ".marionette"))
     else:
         print(node_table(latest_run("sqlite:///mlflow.db", "marionette")))
