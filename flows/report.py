@@ -113,7 +113,8 @@ def finish(cfg: DictConfig, out: dict, dag: list) -> float:
     (outdir / "quality.md").write_text(quality + "\n")
 
     exp_id = tracking.setup(cfg.mlflow.tracking_uri, cfg.mlflow.experiment)
-    tags = {"task": cfg.task.name, "robot": result.robot, "marionette.commit": tracking.code_commit()}
+    tags = {"task": cfg.task.name, "robot": result.robot, "marionette.commit": tracking.code_commit(),
+            "marionette.versions": tracking.library_versions()}
     parent = None
     if str(hydra_cfg.mode) == "RunMode.MULTIRUN":
         parent = tracking.parent_run(exp_id, str(hydra_cfg.sweep.dir), tracking.sweep_run_name(str(hydra_cfg.sweep.dir)))

@@ -43,6 +43,25 @@ def code_commit() -> str:
     return head + ("-dirty" if dirty else "")
 
 
+# the libraries whose numbers reach the results (a rebuilt machine with other versions in pyproject's
+# ranges kept other demos from the same code: a run says what it ran on)
+VERSIONED = ("numpy", "scipy", "torch", "open3d-cpu", "opencv-python-headless", "mujoco", "pin", "trimesh",
+             "scikit-image", "diffusers")
+
+
+def library_versions() -> str:
+    """``name==version`` of the libraries in ``VERSIONED`` that are installed, comma-separated."""
+    from importlib import metadata
+
+    found = []
+    for name in VERSIONED:
+        try:
+            found.append(f"{name}=={metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            continue
+    return ", ".join(found)
+
+
 def setup(tracking_uri: str, experiment: str) -> str:
     """Point MLflow at the store and create it now, in this (parent) process, before any workers; a
     SQLite store under a lock (two runs started at once would both create and migrate it)."""
