@@ -103,18 +103,16 @@ def memory_floor(checkpoint: Path) -> str:
     reads the trunk's weights once."""
     from plugins.policy import checkpoint as ck
 
-    steps = ck.load(str(checkpoint)).opts.num_inference_steps
-    mb, gbps = trunk_bytes(checkpoint) / 1e6, streaming_gbps()
+    loaded = ck.load(str(checkpoint))
+    steps = loaded.opts.num_inference_steps
+    mb, gbps = trunk_bytes(loaded.net.unet) / 1e6, streaming_gbps()
     return (f"the U-Net reads {mb:.1f} MB of weights a denoising step: at the {gbps:.1f} GB/s one core streams "
             f"from memory here, {steps} steps take at least {steps * mb / gbps:.1f} ms")
 
 
-def trunk_bytes(checkpoint: Path) -> int:
+def trunk_bytes(unet) -> int:
     """Bytes of weights one denoising step reads: the U-Net but its step and FiLM encoders (those run once
     a prediction, batched over the DDIM steps)."""
-    from plugins.policy import checkpoint as ck
-
-    unet = ck.load(str(checkpoint)).net.unet
     once = {id(p) for m in [unet.step_encoder, *(b.cond_encoder for b in unet.blocks)] for p in m.parameters()}
     return sum(p.numel() * p.element_size() for p in unet.parameters() if id(p) not in once)
 
