@@ -7,9 +7,12 @@ suppression the seed needs). Per prompt:
 * which blob: on the first frame the largest of its colour; later, the one overlapping the previous
   frame's mask most (temporal consistency: a same-coloured distractor elsewhere is not taken), the
   largest again if none does; blobs close to it join it (an object split by a string or the gripper);
-* no sudden growth: a mask that grows past ``max_growth`` times its recent size in one frame has merged with a
+* no sudden growth: a mask that grows past ``max_growth`` times its size in one frame has merged with a
   same-coloured thing that came into contact (a skin-coloured hand beside an orange cup); it keeps to
-  the pixels of its colour within ``2 px`` of the previous frame's mask until the two part again;
+  the pixels of its colour within ``motion_px`` of the previous frame's mask until the two part again.
+  Its size is the larger of its recent size and the largest it was steadily seen: an object that comes
+  out again from behind another at once (the grasped mug carried past the target) is back to its own
+  size, not merged (it was: the target's mask stayed on the sliver seen while it was hidden);
 * shaded sides: the mask grows into connected pixels of the same chromaticity (colour with brightness
   divided out), down to a low brightness, so the dark side of an object under a directional light is
   kept although its palette name is "black" or "brown".
@@ -100,6 +103,7 @@ class ColorSegmenter(SegmenterPlugin):
         scores = np.zeros((T, len(prompts)), dtype=np.float32)
         kernel = np.ones((2 * o.close_px + 1,) * 2, np.uint8)
         areas = np.zeros((T, len(prompts)))
+        steady = np.zeros(len(prompts))  # the largest each mask's recent median area has been
         merged: dict[int, tuple[np.ndarray, float]] = {}  # prompt -> (where it may be, its size before)
         for t in range(T):
             names = name_pixels(frames[t])
@@ -114,25 +118,27 @@ class ColorSegmenter(SegmenterPlugin):
                 if o.shade_tol > 0 and chromatic[i] and mask.any():  # a grey's shade is the table's grey
                     mask = grow_shaded(mask, chroma, bright, o.shade_tol, o.shade_floor, free)
                 if prev is not None and o.growth_window and prev.any():
-                    mask = self._no_sudden_growth(mask, prev, areas[max(t - o.growth_window, 0):t, i],
-                                                  merged, i)
+                    recent = areas[max(t - o.growth_window, 0):t, i]
+                    steady[i] = max(steady[i], float(np.median(recent)))
+                    mask = self._no_sudden_growth(mask, prev, recent, steady[i], merged, i)
                 index[t][mask] = i + 1
                 areas[t, i] = mask.sum()
         return Masks(labels=list(prompts), index=index, scores=scores)
 
-    def _no_sudden_growth(self, mask: np.ndarray, prev: np.ndarray, recent: np.ndarray, anchor: dict,
-                          i: int) -> np.ndarray:
+    def _no_sudden_growth(self, mask: np.ndarray, prev: np.ndarray, recent: np.ndarray, steady: float,
+                          anchor: dict, i: int) -> np.ndarray:
         """Past ``max_growth`` times its size before, in one frame, the mask has merged with something of its colour:
         it keeps to the pixels within ``motion_px`` of its last mask before the merge, until it is back
-        under that size (the last frames' median area is the size; it is held while merged)."""
+        under that size (the larger of the last frames' median area and ``steady``, the largest that
+        median has been; held while merged)."""
         o = self.opts
         if i not in anchor:
-            # sudden: an object coming out from behind another grows over frames, a merge in one
-            if not len(recent) or mask.sum() <= o.max_growth * max(np.median(recent), prev.sum()):
+            size = max(float(np.median(recent)), steady) if len(recent) else 0.0
+            # sudden: an object growing past any size it had, in one frame (coming closer is gradual)
+            if not len(recent) or mask.sum() <= o.max_growth * max(size, prev.sum()):
                 return mask
             k = 2 * o.motion_px + 1
-            anchor[i] = (cv2.dilate(prev.astype(np.uint8), np.ones((k, k), np.uint8)) > 0,
-                         float(np.median(recent)))
+            anchor[i] = (cv2.dilate(prev.astype(np.uint8), np.ones((k, k), np.uint8)) > 0, size)
         near, size = anchor[i]
         if mask.sum() <= o.max_growth * size:
             del anchor[i]

@@ -35,3 +35,23 @@ def test_the_teacup_mask_does_not_take_in_the_hand_that_touches_it(scene_of):
     masks = ColorSegmenter().segment(video, prompts.objects).of(prompts.target)
     iou = (masks & true).sum((1, 2)) / np.maximum((masks | true).sum((1, 2)), 1)
     assert iou.mean() > 0.85 and np.percentile(iou, 10) > 0.6, np.round(iou[::5], 2)
+
+
+def test_a_mask_comes_back_whole_when_the_object_is_uncovered_at_once():
+    """A blue cup hidden behind a green mug carried past it for longer than the growth window, and then
+    uncovered in one frame, is its own size again, not a merge (in align the target's mask stayed on the
+    sliver seen while it was hidden: IoU 0.19 for the rest of the video)."""
+    T, H, W = 60, 120, 160
+    frames = np.zeros((T, H, W, 3), dtype=np.uint8)
+    yy, xx = np.mgrid[:H, :W]
+    cup = (yy - 60) ** 2 + (xx - 80) ** 2 < 25 ** 2
+    for t in range(T):
+        frames[t][cup] = (30, 60, 220)
+        if 10 <= t < 40:  # the green mug covers all but a sliver of the cup's top
+            frames[t, 42:, 40:120] = (40, 200, 40)
+    from registry.artifacts import Video
+    masks = ColorSegmenter().segment(Video(frames=frames, fps=16.0, scene=0), ["blue cup", "green mug"])
+    blue = masks.of("blue cup")
+    assert blue[20].sum() < 0.3 * cup.sum()  # hidden: only the sliver
+    iou = (blue[41:] & cup).sum((1, 2)) / (blue[41:] | cup).sum((1, 2))
+    assert iou.min() > 0.95, np.round(iou, 2)
