@@ -29,24 +29,21 @@ The FiLM parameters of all DDIM steps are computed in one batched pass before sa
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
-from plugins.policy import checkpoint
-from plugins.policy.dataset import PolicySamples, batches, build_samples
-from plugins.policy.ema import EMA
-from plugins.policy.net import POSE_DIM, SpotNet, train_scheduler
-from plugins.policy.normalizer import PoseNormalizer
 from plugins.policy.options import SpotOptions
-from plugins.policy.runner import SpotRunner
-from plugins.policy.train import make_optimizer, train_loop
 from registry.artifacts import Demo
 from registry.contracts import PolicyPlugin
 
-CHECKPOINT_FORMAT = checkpoint.CHECKPOINT_FORMAT
+if TYPE_CHECKING:
+    import torch
 
-__all__ = ["CHECKPOINT_FORMAT", "SpotPolicy", "SpotRunner"]
+    from plugins.policy.runner import SpotRunner
+
+# torch and the modules on it are imported where they are used: importing torch takes ~2 s, and an
+# identical rerun (every node cached) neither trains nor runs a policy
 
 
 class SpotPolicy(PolicyPlugin):
@@ -54,7 +51,9 @@ class SpotPolicy(PolicyPlugin):
     Options = SpotOptions  # every option of conf/policy/spot.yaml, with its default and range checks
     opts: SpotOptions
 
-    def _device(self) -> torch.device:
+    def _device(self) -> "torch.device":
+        import torch
+
         dev = self.opts.device
         if dev.startswith("cuda") and not torch.cuda.is_available():
             dev = "cpu"
@@ -63,6 +62,8 @@ class SpotPolicy(PolicyPlugin):
     def train(self, demos: list[Demo], out_path: str) -> dict:
         """One sample per demo keyframe (``dataset.build_samples``); saves the EMA weights, the fitted
         normaliser and the options to ``out_path`` (atomically) and returns the training metrics."""
+        import torch
+
         threads = torch.get_num_threads()
         if (n := self.opts.train_threads or self.opts.num_threads) > 0:
             torch.set_num_threads(n)
@@ -72,6 +73,15 @@ class SpotPolicy(PolicyPlugin):
             torch.set_num_threads(threads)
 
     def _train(self, demos: list[Demo], out_path: str) -> dict:
+        import torch
+
+        from plugins.policy import checkpoint
+        from plugins.policy.dataset import PolicySamples, batches, build_samples
+        from plugins.policy.ema import EMA
+        from plugins.policy.net import POSE_DIM, SpotNet, train_scheduler
+        from plugins.policy.normalizer import PoseNormalizer
+        from plugins.policy.train import make_optimizer, train_loop
+
         o = self.opts
         t0 = time.perf_counter()
         device = self._device()
@@ -105,11 +115,15 @@ class SpotPolicy(PolicyPlugin):
         checkpoint.save(out_path, o, ema.model, normalizer, {k: v for k, v in metrics.items() if k != "loss_curve"})
         return metrics
 
-    def load(self, path: str) -> SpotRunner:
+    def load(self, path: str) -> "SpotRunner":
         """A runner with the checkpoint's options (they win over this plugin's), on this plugin's
         device and thread count."""
         # batch-1 inference gains nothing from threads, and oversubscribed OpenMP threads on a busy
         # machine make each call many times slower: the runner's process keeps num_threads
+        import torch
+
+        from plugins.policy.runner import SpotRunner
+
         if self.opts.num_threads > 0:
             torch.set_num_threads(self.opts.num_threads)
         return SpotRunner.from_checkpoint(path, device=self._device())

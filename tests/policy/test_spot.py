@@ -11,7 +11,8 @@ import registry
 from plugins.policy import checkpoint
 from plugins.policy.net import SpotNet, inference_scheduler
 from plugins.policy.normalizer import PoseNormalizer
-from plugins.policy.spot import SpotPolicy, SpotRunner
+from plugins.policy.runner import SpotRunner
+from plugins.policy.spot import SpotPolicy
 from registry import options
 from registry.contracts import PolicyPlugin, PolicyRunner
 from tests.policy.rollout import goal_error, rollout
