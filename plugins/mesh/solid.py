@@ -191,6 +191,38 @@ def round_axis_x(local: np.ndarray) -> float | None:
     return float(np.median(xs)) if len(xs) >= max(ROUND_SLICES * len(bands), 2) else None
 
 
+BODY_ON = 0.6  # a slice whose circle holds this share of its points (a mug's handle takes the rest) ...
+BODY_RMS = 0.002  # ... within this RMS (metres; stereo points are noisier than the RGB-D ones) ...
+BODY_ARC_DEG = 75.0  # ... over at least this arc ...
+BODY_SLICES = 0.5  # ... in at least this share of the slices: a round body, with a handle or without
+
+
+def body_axis_y(local: np.ndarray) -> float | None:
+    """y (across the view) of a round body's vertical axis, a mug's with its handle too, in the mesh frame:
+    the median centre of the slices' circles; None when the object is not round. The footprint's centre
+    is pulled sideways by a handle seen in profile (by half its length: 1.7 cm on the mugs, so a mug
+    tracked turned half round was believed 3.4 cm from where it was). Along the view the footprint's
+    centre is as near the axis as the circles' (both within 0.4 cm on the mugs; the mirror plane was 1.9 cm
+    in front of it)."""
+    local = local[local[:, 2] > -0.01]
+    z = local[:, 2]
+    bands = np.arange(z.min() + ROUND_BAND, z.max() - ROUND_BAND, ROUND_BAND)
+    centres = []  # y of each slice's circle, where the slice is one but for a handle
+    for lo in bands:
+        xy = local[(z >= lo) & (z < lo + ROUND_BAND), :2]
+        if len(xy) < 30:
+            continue
+        c, r, on = circle_fit(xy)
+        if on.sum() < max(BODY_ON * len(xy), 3):
+            continue
+        rms = float(np.sqrt(np.mean((np.linalg.norm(xy[on] - c, axis=1) - r) ** 2)))
+        if rms <= BODY_RMS and arc_deg(xy[on], c) >= BODY_ARC_DEG:
+            centres.append(c[1])
+    if len(centres) < max(BODY_SLICES * len(bands), 2):
+        return None
+    return float(np.median(centres))
+
+
 def mirror_plane(local: np.ndarray, side: float) -> float:
     """x of the mirror plane of a body that is not round (``round_axis_x``): where the object is widest
     across the view, its silhouette's left and right edges lie (the points in the outer ``1 - side`` of its

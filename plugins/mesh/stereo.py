@@ -16,8 +16,9 @@
 4. its surface by marching cubes (scikit-image), closed by construction, lightly smoothed (Taubin) and
    decimated (open3d's quadric decimation).
 
-The mesh frame: origin at the centre of the footprint on the support plane, z up (the plane's normal),
-x along the horizontal viewing direction. ``T_cam_mesh`` records where the camera saw that frame.
+The mesh frame: z up (the plane's normal), x along the horizontal viewing direction, origin on the
+support plane: on the axis of a round body (a mug's, not pulled aside by its handle), else at the centre
+of the footprint. ``T_cam_mesh`` records where the camera saw that frame.
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ import cv2
 import numpy as np
 
 from plugins.common.o3d import open3d
-from plugins.mesh.solid import MeshError, carve, surface
+from plugins.mesh.solid import MeshError, body_axis_y, carve, surface
 from registry import se3
 from registry.artifacts import Capture, Masks, Mesh
 from registry.contracts import MeshPlugin
@@ -106,6 +107,10 @@ class StereoMesh(MeshPlugin):
         depth = self.depth_of(capture, mask, K)
         occ, origin = carve(local, depth, mask, K, T_cam_mesh, o.rim_quantile, o.voxel, o.carve_tol)
         verts, faces = surface(occ, origin, o.voxel, o.max_faces)
+        y0 = body_axis_y(local)
+        if y0 is not None:  # the origin on a round body's axis: a wrong turn about it moves no centre
+            shift = np.array([0.0, y0, 0.0])
+            verts, T_cam_mesh = verts - shift, T_cam_mesh @ se3.make(np.eye(3), shift)
         return Mesh(name=name, vertices=verts, faces=faces, T_cam_mesh=T_cam_mesh)
 
     def observed_points(self, capture: Capture, mask: np.ndarray, K: np.ndarray, name: str) -> np.ndarray:

@@ -162,3 +162,16 @@ def test_a_round_jug_is_completed_about_its_axis_and_a_mug_with_its_handle_is_no
     mug = plugin.reconstruct(cap, masks, prompts.grasp)
     pts = se3.apply(se3.inv(mug.T_cam_mesh), plugin.observed_points(cap, masks.of(prompts.grasp, 0), K, prompts.grasp))
     assert solid.round_axis_x(pts) is None
+
+
+@pytest.mark.parametrize("task_name", ["place", "align"])
+def test_a_mug_mesh_has_its_origin_on_the_mug_axis_not_pulled_aside_by_its_handle(scene_of, task_name):
+    """Seen with its handle in profile, the footprint's centre is 1.7 cm off the mug's axis; on the axis,
+    a wrong turn of the mug about it moves no believed centre."""
+    task, cap, prompts, _ = scene_of(task_name)
+    mesh = stereo_meshes(cap, prompts)[0][prompts.grasp]
+    extent = np.ptp(mesh.vertices, axis=0)
+    assert extent[:2].max() > 0.09, extent  # the handle is in the mesh: the case in question
+    T_obj_mesh = mesh_offset(mesh)
+    axis_in_mesh = -(T_obj_mesh[:3, :3].T @ T_obj_mesh[:3, 3])
+    assert np.linalg.norm(axis_in_mesh[:2]) < 0.006, axis_in_mesh
