@@ -122,6 +122,27 @@ def test_killed_run_resumes_then_cached_rerun_then_policy_change(workdir):
     assert recomputed == {"policy", "evaluator"}, table
 
 
+def test_a_node_run_again_on_its_stored_inputs_gives_its_stored_metrics_and_writes_nothing(workdir):
+    """``flows.rerun tracker``: scene 0's tracker with the run's own config measures what the run stored
+    for it (the same inputs and code); with more noise (``--vs``) it measures worse; the cache is as it was."""
+    import json
+
+    root, env = workdir
+    art = root / ".marionette" / "artifacts"
+    before = sorted(art.rglob("*"))
+    out = subprocess.run([sys.executable, "-m", "flows.rerun", "tracker", *TINY, "--scenes", "0",
+                          "--vs", "tracker.noise_t=0.02"], cwd=root, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-4000:]
+    head, _, row = [line for line in out.stdout.splitlines() if line.startswith("|")][:3]
+    cells = dict(zip([c.strip() for c in head.split("|")[1:-1]], [c.strip() for c in row.split("|")[1:-1]]))
+    stored = [json.loads(p.read_text())["metrics"] for p in (art / "tracker").glob("*.record.json")]
+    now = float(cells["track_err_m (now)"])
+    assert any(abs(m["track_err_m"] - now) <= 1e-3 * now for m in stored), (now, stored)
+    assert float(cells["track_err_m (vs tracker.noise_t=0.02)"]) > 3 * now, cells
+    assert sorted(art.rglob("*")) == before
+
+
 def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
     root, env = workdir
     # what is checked is the filter's verdict: the policy and the evaluation after it as short as they go
