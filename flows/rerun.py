@@ -4,9 +4,10 @@ node's metrics against the hidden truth), to see what a change to a stage does w
 after it.
 
 The run's config is composed as ``flows.train`` composes it (the same overrides), and the DAG before the
-node is run as ``flows.train`` would run it (from the cache where an earlier run stored it). ``--vs``
-runs the node a second time with further overrides of its own options (``--vs tracker.hold_tie=0``) and
-prints both side by side. Nothing is written to the cache or to MLflow.
+node is run as ``flows.train`` would run it: from the cache where an earlier run stored it, else computed
+and stored. ``--vs`` runs the node a second time with further overrides of its own options
+(``--vs tracker.hold_tie=0``) and prints both side by side. The node's own results are not stored, and
+nothing goes to MLflow.
 """
 from __future__ import annotations
 
