@@ -19,4 +19,5 @@ max_turn_deg: 10.0    # per frame since the last good one: how far tracking or a
 hold_tie: 0.03        # frame to frame: the expected orientation is kept unless a turn fits this much better
 hold_iterations: 3    # ... after so many ICP steps from it
 reach_deg: 45.0       # re-registration: grid starts whose coarse pass ends this far beyond that bound are dropped (the fine pass turns < 30 deg)
+handle_px: 12         # first registration: a round body's turn about its axis (a mug's) from its handle's silhouette, where it agrees with the mask beside the body's on this many more pixels than the fit's (0: off)
 upright_deg: 25.0     # first registration: fits with the mesh's up this near the capture's are preferred (the object rests as captured; 0: off)

@@ -67,12 +67,14 @@ class ObjectTracker(Registration):
 
 
     def first(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray | None, float, bool]:
-        """Register from scratch on this frame (the start of a video or of an episode)."""
+        """Register from scratch on this frame (the start of a video or of an episode); a mug's turn from
+        its handle where the handle shows."""
         obs = self.observe(depth, mask)
         fit = None if obs is None else self.register(obs, mask, depth=depth, resting=True)
         if fit is None or fit.confidence < self.o.min_confidence:
             self.lost_frames += 1
             return None, 0.0 if fit is None else fit.confidence, False
+        fit = self.turned_to_handle(fit, mask)
         self.T, self.lost_frames = fit.T_cam_obj, 0
         return self.T, fit.confidence, True
 

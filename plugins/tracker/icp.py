@@ -16,7 +16,7 @@ from registry.options import check
 
 
 class IcpTracker(TrackerPlugin):
-    version = "6"
+    version = "7"
 
     @dataclass(frozen=True)
     class Options:
@@ -38,6 +38,7 @@ class IcpTracker(TrackerPlugin):
         hold_tie: float = 0.03  # frame to frame: the expected orientation is kept unless a turn fits this much better
         hold_iterations: int = 3  # ... after so many ICP steps from it
         reach_deg: float = 45.0  # re-registration: grid starts whose coarse pass ends this far beyond the turn bound are dropped
+        handle_px: int = 12  # first registration: a round body's turn from its handle, where its silhouette beside the body's agrees with the mask on this many more pixels (0: off)
         upright_deg: float = 25.0  # first registration: fits with the mesh's up this near the capture's are preferred (0: off)
 
         def __post_init__(self):
@@ -49,6 +50,7 @@ class IcpTracker(TrackerPlugin):
             check(0.0 <= self.min_confidence < 1.0, "min_confidence", f"must be in [0, 1), got {self.min_confidence}")
             check(self.tie >= 0, "tie", f"must be >= 0, got {self.tie}")
             check(self.erode_px >= 0, "erode_px", f"must be >= 0, got {self.erode_px}")
+            check(self.handle_px >= 0, "handle_px", f"must be >= 0 (pixels), got {self.handle_px}")
             check(0.0 <= self.upright_deg <= 90.0, "upright_deg", f"must be in [0, 90] (degrees), got {self.upright_deg}")
 
     def follow(self, mesh: Mesh, camera: Camera) -> ObjectTracker:

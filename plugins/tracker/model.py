@@ -85,20 +85,22 @@ class Model:
         self.centre = 0.5 * (self.vertices.min(0) + self.vertices.max(0))
         self.radius = float(np.linalg.norm(self.vertices - self.centre, axis=1).max())
         self.reference = mesh.T_cam_mesh  # where the capture saw it (None: unknown)
+        self.handle = find_handle(self.points)  # a round body's one appendage (a mug's handle), or None
+        self.parts = None if self.handle is None else split_outline(self.outline, self.handle)
 
-    def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-        """The mesh's projected silhouette (H x W bool) at a pose."""
+    def silhouette(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int], outline=None) -> np.ndarray:
+        """The mesh's projected silhouette (H x W bool) at a pose (``outline``: of these faces only)."""
         img = np.zeros(shape, dtype=bool)
-        win, (v0, u0) = self.silhouette_window(T_cam_obj, K, shape)
+        win, (v0, u0) = self.silhouette_window(T_cam_obj, K, shape, outline)
         img[v0:v0 + win.shape[0], u0:u0 + win.shape[1]] = win
         return img
 
-    def silhouette_window(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int]
+    def silhouette_window(self, T_cam_obj: np.ndarray, K: np.ndarray, shape: tuple[int, int], outline=None
                           ) -> tuple[np.ndarray, tuple[int, int]]:
         """The silhouette within its bounding box in the image, and the box's top-left pixel (v, u): the
         same pixels as ``silhouette`` without touching the rest of the frame (the tracker scores a few
         thousand poses a video)."""
-        verts, faces = self.outline
+        verts, faces = self.outline if outline is None else outline
         v = se3.apply(T_cam_obj, verts)
         z = v[:, 2]
         if (z <= 1e-3).any():
@@ -117,6 +119,71 @@ class Model:
         for t in np.round(tri[front] * 4).astype(np.int32) - 4 * lo.astype(np.int32):
             cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=2)
         return img.astype(bool), (int(lo[1]), int(lo[0]))
+
+
+@dataclass(frozen=True)
+class Handle:
+    """A round body's one appendage about its vertical axis (a mug's or a teacup's handle), in the object
+    frame: the one thing that tells the body's turn about its axis."""
+
+    axis_xy: np.ndarray  # where the axis crosses the xy-plane
+    body_radius: float
+    reach: float  # the handle's largest distance from the axis
+    angle: float  # radians: its direction about the axis
+    z: tuple[float, float]  # the height it spans
+
+
+def find_handle(points: np.ndarray, bins: int = 36) -> Handle | None:
+    """The handle of a body that is round about its z axis but for one appendage spanning at most 100 deg:
+    the farthest point from the axis in each ``bins``-th of a turn is the body's radius in all but a few
+    contiguous bins, and well beyond it there. None for anything else (a box, a bowl, a hanger)."""
+    c = np.zeros(2)
+    for _ in range(3):  # the axis: a circle fitted to the outer wall away from the handle, twice refined
+        d = points[:, :2] - c
+        r, b = np.hypot(d[:, 0], d[:, 1]), _bin(d, bins)
+        if np.bincount(b, minlength=bins).min() == 0:
+            return None  # not closed round the axis
+        rmax = np.array([r[b == k].max() for k in range(bins)])
+        body = float(np.median(rmax))
+        out = rmax > body + max(0.01, 0.25 * body)
+        wall = ~out[b] & (r > body - 0.006)
+        c = _circle_centre(points[wall, :2])
+    if not (1 <= out.sum() <= bins * 100 // 360) or _runs(out) != 1:
+        return None
+    if np.mean(np.abs(rmax[~out] - body) <= 0.15 * body) < 0.9:
+        return None  # not round away from the appendage
+    d = points[:, :2] - c
+    r = np.hypot(d[:, 0], d[:, 1])
+    on = out[_bin(d, bins)] & (r > body + 0.006)
+    if on.sum() < 0.01 * len(points):
+        return None
+    angle = float(np.arctan2(*np.sum(d[on] / r[on, None], axis=0)[::-1]))
+    return Handle(c, body, float(r[on].max()), angle, (float(np.percentile(points[on, 2], 2)),
+                                                      float(np.percentile(points[on, 2], 98))))
+
+
+def split_outline(outline: tuple[np.ndarray, np.ndarray], handle: Handle) -> tuple[tuple, tuple]:
+    """The silhouette mesh's faces of the body and of the handle (centroids off the body's ring)."""
+    verts, faces = outline
+    c = verts[faces].mean(1)[:, :2] - handle.axis_xy
+    off = np.hypot(c[:, 0], c[:, 1]) > handle.body_radius + 0.006
+    return (verts, faces[~off]), (verts, faces[off])
+
+
+def _bin(d: np.ndarray, bins: int) -> np.ndarray:
+    return (np.floor((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / (2 * np.pi) * bins).astype(int)) % bins
+
+
+def _runs(flags: np.ndarray) -> int:
+    """How many separate runs of True a circular sequence holds."""
+    return int(np.sum(flags & ~np.roll(flags, 1)))
+
+
+def _circle_centre(xy: np.ndarray) -> np.ndarray:
+    """The least-squares circle's centre through 2-D points (Kasa's linear fit)."""
+    A = np.column_stack([2 * xy, np.ones(len(xy))])
+    sol = np.linalg.lstsq(A, (xy ** 2).sum(1), rcond=None)[0]
+    return sol[:2]
 
 
 def coarse(tm, max_faces: int) -> tuple[np.ndarray, np.ndarray]:

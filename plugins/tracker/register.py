@@ -117,6 +117,39 @@ class Registration:
                 free = float((seen[ok] > P[inside, 2][ok] + 3 * self.o.inlier).mean()) if ok.any() else 0.0
         return Fit(T_cam_obj, fitness, coverage, iou, free)
 
+    # -- a round body's turn, from its handle ------------------------------------------------------------
+    def turned_to_handle(self, fit: Fit, mask: np.ndarray, step_deg: float = 2.0) -> Fit:
+        """The fit turned about a round body's axis to where the handle's silhouette, where it shows beside
+        the body's, best matches the mask (mask pixels it covers count for it, others against): a mug's
+        turn at rest, which ICP leaves where its start put it (the handle is a tenth of the points, and
+        its depth is all edge, smeared into the background, while its pixels in the mask are not). A
+        handle hidden behind the body or in front of it shows nothing, and the fit is kept; of turns that
+        match alike (a handle's mirror image across the view), the one nearest the fit's."""
+        h = self.model.handle
+        if h is None or self.o.handle_px <= 0:
+            return fit
+        body_outline, handle_outline = self.model.parts
+        body = self.model.silhouette(fit.T_cam_obj, self.K, self.shape, body_outline)
+        m = np.asarray(mask, dtype=bool)
+        a = np.array([h.axis_xy[0], h.axis_xy[1], 0.0])
+        turns = np.radians(np.arange(-180.0, 180.0, step_deg))
+        poses, scores = [], []
+        for t in turns:
+            T = fit.T_cam_obj @ se3.make(np.eye(3), a) @ se3.make(Rotation.from_rotvec([0.0, 0.0, t]).as_matrix()) \
+                @ se3.make(np.eye(3), -a)
+            sil, (v0, u0) = self.model.silhouette_window(T, self.K, self.shape, handle_outline)
+            win = (slice(v0, v0 + sil.shape[0]), slice(u0, u0 + sil.shape[1]))
+            beside = sil & ~body[win]
+            poses.append(T)
+            scores.append(2 * np.count_nonzero(beside & m[win]) - np.count_nonzero(beside))
+        scores = np.array(scores, dtype=float)
+        here = int(np.argmin(np.abs(turns)))
+        if scores.max() < max(scores[here], 0.0) + self.o.handle_px:
+            return fit  # no handle seen beside the body, or none better placed than the fit's
+        near = np.nonzero(scores >= scores.max() - 0.25 * self.o.handle_px)[0]
+        k = int(near[np.argmin(np.abs(near - here))])
+        return fit if k == here else Fit(poses[k], fit.fitness, fit.coverage, fit.iou, fit.free_space)
+
     @property
     def tree(self):
         if not hasattr(self, "_tree"):
