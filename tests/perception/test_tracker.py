@@ -220,3 +220,35 @@ def test_a_bounded_reregistration_skips_the_far_starts_and_finds_the_same_pose(p
     assert counts[0] < 0.7 * counts[1], counts  # every start still takes the coarse pass
     _, err = se3.distance(found[0], gt)
     assert np.degrees(err) < 10.0, np.degrees(err)
+
+
+def test_a_resting_mug_is_registered_turned_the_way_its_handle_shows():
+    """Align's green mug at rest in eight scenes at random turns, on its stereo mesh (the default): ICP
+    leaves the turn about its axis where its start put it (the handle is a tenth of the points), so four
+    come out 30-132 deg off; turned by the handle's silhouette, none does and the median is a few deg."""
+    from plugins.capture.sim import SimCapture
+    from plugins.mesh.stereo import StereoMesh
+    from plugins.prompter.template import TemplatePrompter
+    from plugins.segmenter.color import ColorSegmenter
+    from plugins.sim.metrics import mesh_offset
+    from tests.perception.conftest import load_task
+
+    task = load_task("align")
+    cap = SimCapture(n_scenes=8).capture(task)
+    prompts = TemplatePrompter().expand(task["prompt"], [s.rgb for s in cap.scenes])
+    mesh = StereoMesh().reconstruct(cap, ColorSegmenter().segment(cap.stereo_video(), prompts.objects), prompts.grasp)
+    mesh.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    offset = mesh_offset(mesh)
+    errs = {}
+    for px in (12, 0):
+        errs[px] = []
+        for scene in range(len(cap.scenes)):
+            still = Video(frames=cap.scenes[scene].rgb[None], fps=1.0, scene=scene, truth=cap.truth)
+            m = ColorSegmenter().segment(still, prompts.objects).of(prompts.grasp)[0]
+            T, _, ok = IcpTracker(handle_px=px).follow(mesh, cap.camera).first(cap.scenes[scene].depth, m)
+            gt = true_pose(cap, "grasp", scene) @ offset
+            assert ok, scene
+            errs[px].append(abs(np.degrees(Rotation.from_matrix(gt[:3, :3].T @ T[:3, :3]).as_euler("zyx")[0])))
+    handle, icp_only = np.array(errs[12]), np.array(errs[0])
+    assert np.median(handle) < 10.0 and (handle > 30).sum() <= 1, np.round(handle, 1)
+    assert (icp_only > 30).sum() >= (handle > 30).sum() + 2, (np.round(icp_only, 1), np.round(handle, 1))
