@@ -185,15 +185,7 @@ class Pipeline:
         return Ref(node, key, self.store, record=record, keep=not node.per_scene)
 
     def _inputs(self, node: Node, futures: dict, scene: int | None) -> dict[str, Any]:
-        params = self.params(scene)
-        out: dict[str, Any] = {}
-        for name in node.inputs:
-            if name in futures:
-                f = futures[name]
-                out[name] = f[scene] if isinstance(f, list) and scene is not None else f
-            else:
-                out[name] = Param(params[name])
-        return out
+        return node_inputs(node, futures, self.params(scene), scene)
 
     def submit(self, node: Node, futures: dict, scene: int | None):
         pending = self._inputs(node, futures, scene)
@@ -217,6 +209,18 @@ class Pipeline:
                                         record.get("metrics", {})))
                 item.ref.record, item.logged = record, True
         return item.ref
+
+
+def node_inputs(node: Node, placed: dict, params: dict, scene: int | None) -> dict[str, Any]:
+    """A node's inputs by name: each input node's result (that scene's, for a per-scene one) or a Param."""
+    out: dict[str, Any] = {}
+    for name in node.inputs:
+        if name in placed:
+            f = placed[name]
+            out[name] = f[scene] if isinstance(f, list) and scene is not None else f
+        else:
+            out[name] = Param(params[name])
+    return out
 
 
 def _elsewhere() -> None:

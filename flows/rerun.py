@@ -58,7 +58,8 @@ def rerun(argv: list[str]) -> tuple[list[str], list[dict]]:
     label's run, ``{"scene", "<label>": {metric: value, "seconds": s}}``."""
     import registry
     from flows import checks
-    from flows.jobs import Job, Param, Settings
+    from flows.dag import node_inputs
+    from flows.jobs import Job, Settings
     from flows.store import ArtifactStore
     from flows.train import DAG, run
 
@@ -71,8 +72,8 @@ def rerun(argv: list[str]) -> tuple[list[str], list[dict]]:
     runs = {"now": out["settings"]}
     if vs:
         cfg_vs = compose(overrides + vs)
-        runs["vs " + " ".join(vs)] = Settings(cfg_vs)
-        checks.before_work(cfg_vs, DAG, runs["vs " + " ".join(vs)])
+        settings_vs = runs["vs " + " ".join(vs)] = Settings(cfg_vs)
+        checks.before_work(cfg_vs, DAG, settings_vs)
     n = len(refs["capture"].load().scenes) if node.per_scene else 1
     chosen = list(range(n)) if scenes is None or not node.per_scene else scenes
     if node.per_scene and chosen and chosen[-1] >= n:
@@ -81,14 +82,9 @@ def rerun(argv: list[str]) -> tuple[list[str], list[dict]]:
     measure = registry.metric(node.name)
     rows = []
     for scene in chosen:
-        inputs = {}
-        for k in node.inputs:
-            if k in refs:
-                v = refs[k]
-                inputs[k] = v[scene] if isinstance(v, list) and node.per_scene else v
-            else:
-                inputs[k] = Param(params(scene if node.per_scene else None)[k])
-        row = {"scene": scene if node.per_scene else None}
+        at = scene if node.per_scene else None
+        inputs = node_inputs(node, refs, params(at), at)
+        row = {"scene": at}
         for label, settings in runs.items():
             t0 = time.perf_counter()
             _, metrics = Job(node, "rerun", inputs, settings, store, measure)()

@@ -128,9 +128,6 @@ class Handle:
 
     axis_xy: np.ndarray  # where the axis crosses the xy-plane
     body_radius: float
-    reach: float  # the handle's largest distance from the axis
-    angle: float  # radians: its direction about the axis
-    z: tuple[float, float]  # the height it spans
 
 
 def find_handle(points: np.ndarray, bins: int = 36) -> Handle | None:
@@ -156,10 +153,8 @@ def find_handle(points: np.ndarray, bins: int = 36) -> Handle | None:
     r = np.hypot(d[:, 0], d[:, 1])
     on = out[_bin(d, bins)] & (r > body + 0.006)
     if on.sum() < 0.01 * len(points):
-        return None
-    angle = float(np.arctan2(*np.sum(d[on] / r[on, None], axis=0)[::-1]))
-    return Handle(c, body, float(r[on].max()), angle, (float(np.percentile(points[on, 2], 2)),
-                                                      float(np.percentile(points[on, 2], 98))))
+        return None  # too little of it to show
+    return Handle(c, body)
 
 
 def split_outline(outline: tuple[np.ndarray, np.ndarray], handle: Handle) -> tuple[tuple, tuple]:
