@@ -7,6 +7,8 @@ with each joint's ``idx_q``/``nq``, and the IK steps the angles directly (one ve
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from registry import se3
@@ -54,10 +56,11 @@ class ArmKinematics:
         self.lower = np.where(self.continuous, -np.inf, model.lowerPositionLimit[self.idx])
         self.upper = np.where(self.continuous, np.inf, model.upperPositionLimit[self.idx])
         self.seed = int(seed)
+        self._neutral = pin.neutral(model)
 
     def to_pin(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's q of arm joint values ``q`` (locked joints at their reference)."""
-        out = self.pin.neutral(self.model)
+        out = self._neutral.copy()
         q = np.asarray(q, float)
         if not self.continuous.any():
             out[self.idx] = q
@@ -89,23 +92,39 @@ class ArmKinematics:
         pin.framesForwardKinematics(self.model, self.data, self.to_pin(q))
         return self.data.oMf[self.model.getFrameId(name)].homogeneous.copy()
 
+    # A CLIK run stops when its error stops shrinking: by less than STALL_GAIN over the last STALL_ITERS
+    # iterations (an unreachable goal, or one pinned at a joint limit). Unreachable goals are most of the
+    # IK's time (place/panda's TINY episode: 1424 of 5482 runs, 86% of the iterations, ran all 150);
+    # with this rule none of its 4058 converging runs would have stopped early (40, 0.9; at 20 iterations,
+    # 4 would have).
+    STALL_ITERS, STALL_GAIN = 40, 0.9
+
     def _clik(self, T_goal, q0, iters, damping, pos_tol, rot_tol):
         pin = self.pin
+        from scipy.linalg.lapack import dposv  # a 6x6 positive-definite solve, 7x faster than numpy's
+
         goal = pin.SE3(T_goal[:3, :3].copy(), T_goal[:3, 3].copy())
-        q = np.clip(q0, self.lower, self.upper)
-        for _ in range(iters):
+        q = np.minimum(np.maximum(q0, self.lower), self.upper)
+        eye = np.eye(6)
+        history = []
+        for k in range(iters):
             qf = self.to_pin(q)
             pin.framesForwardKinematics(self.model, self.data, qf)
             err = pin.log6(self.data.oMf[self.fid].actInv(goal)).vector
-            if np.linalg.norm(err[:3]) < pos_tol and np.linalg.norm(err[3:]) < rot_tol:
+            e = err.tolist()
+            e_pos, e_rot = math.hypot(e[0], e[1], e[2]), math.hypot(e[3], e[4], e[5])
+            if e_pos < pos_tol and e_rot < rot_tol:
                 return q, True
+            history.append(e_pos + 0.1 * e_rot)
+            if k >= self.STALL_ITERS and history[-1] > self.STALL_GAIN * history[-1 - self.STALL_ITERS]:
+                break
             J = pin.computeFrameJacobian(self.model, self.data, qf, self.fid, pin.LOCAL)[:, self.vidx]
-            lam = damping + 0.1 * float(np.linalg.norm(err)) ** 2
-            dq = J.T @ np.linalg.solve(J @ J.T + lam * np.eye(6), err)
-            n = np.linalg.norm(dq)
+            lam = damping + 0.1 * (e_pos * e_pos + e_rot * e_rot)
+            dq = J.T @ dposv(J @ J.T + lam * eye, err)[1]
+            n = float(np.sqrt(dq @ dq))
             if n > 0.5:
                 dq *= 0.5 / n
-            q = np.clip(q + dq, self.lower, self.upper)  # = pin.integrate on each 1-dof arm joint
+            q = np.minimum(np.maximum(q + dq, self.lower), self.upper)  # = pin.integrate on each 1-dof arm joint
         return q, False
 
     def seeds(self, q_init: np.ndarray, restarts: int) -> list[np.ndarray]:

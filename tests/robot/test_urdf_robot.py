@@ -231,3 +231,42 @@ def test_arm_collides_with_a_perceived_mesh(sim):
     assert h.arm_collides(q, [], [(seen, T_hand)])
     assert not h.arm_collides(q, [], [(seen, se3.trans(0.0, 0.4, 0.0) @ T_hand)])
     assert np.array_equal(data.qpos, qpos)
+
+
+class _CountingPin:
+    """Pinocchio with its forward-kinematics calls counted (one per CLIK iteration)."""
+
+    def __init__(self, pin):
+        self._pin, self.fk_calls = pin, 0
+
+    def __getattr__(self, name):
+        return getattr(self._pin, name)
+
+    def framesForwardKinematics(self, *args):
+        self.fk_calls += 1
+        return self._pin.framesForwardKinematics(*args)
+
+
+def test_ik_gives_up_early_out_of_reach_and_still_finds_what_the_full_search_finds(panda):
+    """A CLIK run stops once its error stops shrinking: out of reach that is a fraction of the full 150
+    iterations per seed, and from 40 random seeds (a third converge, some slowly) it reaches
+    every goal that running every seed to the end reaches."""
+    kin, rng = panda.kin, np.random.default_rng(3)
+    down = se3.rot("x", np.pi)
+    far = [se3.trans(1.3 * np.cos(a), 1.3 * np.sin(a), 0.2) @ down for a in np.linspace(-np.pi, np.pi, 5)]
+    reach = [kin.fk(rng.uniform(kin.lower, kin.upper) * 0.9) for _ in range(40)]
+    seeds = [rng.uniform(kin.lower, kin.upper) for _ in range(40)]
+    found, cost = {}, {}
+    for stall in (kin.STALL_ITERS, 10**9):
+        kin.STALL_ITERS, kin.pin = stall, _CountingPin(kin.pin)
+        try:
+            assert all(kin.ik(T, panda.home_q) is None for T in far)
+            cost[stall] = kin.pin.fk_calls
+            found[stall] = [kin.ik(T, q0, restarts=0) is not None for T, q0 in zip(reach, seeds)]
+        finally:
+            kin.pin = kin.pin._pin
+            del kin.STALL_ITERS  # back to the class's
+    rule, full = kin.STALL_ITERS, 10**9
+    assert cost[rule] < 0.5 * cost[full], cost
+    assert sum(found[full]) >= 10, "enough of the seeds converge to tell"
+    assert found[rule] == found[full]
