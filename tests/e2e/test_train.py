@@ -163,7 +163,9 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
     root, env = workdir
     fresh = root / "fresh"
     fresh.mkdir()
-    env2 = {**env, "MARIONETTE_HOME": str(fresh / ".marionette")}
+    # each run on its own temporary Prefect server (not the tests' standing one), as a user's two runs
+    # with no API set: both create the directory's Prefect database, one under the other's lock
+    env2 = {**{k: v for k, v in env.items() if k != "PREFECT_API_URL"}, "MARIONETTE_HOME": str(fresh / ".marionette")}
     procs = [subprocess.Popen([sys.executable, "-m", "flows.train", *TINY], cwd=fresh, env=env2,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     outs = [p.communicate(timeout=1200) for p in procs]
