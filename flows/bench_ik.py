@@ -17,7 +17,7 @@ import numpy as np
 from registry import se3
 
 
-def goals(kin, home_q: np.ndarray, n: int, seed: int):
+def goals(kin, n: int, seed: int):
     rng = np.random.default_rng(seed)
     lo = np.where(np.isfinite(kin.lower), kin.lower, -np.pi) * 0.9
     hi = np.where(np.isfinite(kin.upper), kin.upper, np.pi) * 0.9
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     for name in a.robots.split(","):
         robot = UrdfRobot(**conf.options("robot", name))
         kin, c = robot.kin, robot.opts.ik
-        reach, near, far = goals(kin, robot.home_q, a.n, a.seed)
+        reach, near, far = goals(kin, a.n, a.seed)
         home = [robot.home_q] * a.n
         for label, T_goals, seeds, restarts in (("reachable, from home", reach, home, c.restarts),
                                                 ("reachable, local from 0.2 rad off", reach, near, 0),
