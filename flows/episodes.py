@@ -5,7 +5,9 @@ The run's config is composed as ``flows.train`` composes it (the same overrides)
 the trained policy (from the cache when it is stored: an earlier ``flows.train`` with the same config
 computed it). Episode ``i`` here is episode ``i`` of that run's evaluation: the same held-out scene and
 policy seed. Evaluator options may be overridden (``evaluator.pass_over=0``) to see what an option does
-to an episode; nothing is written to the cache or to MLflow.
+to an episode; nothing is written to the cache or to MLflow. Each episode's own log (the grasp taken, a
+grasp that closed on nothing, a plan or step sampled again, a lost track) is printed on stderr as it runs
+(``--quiet``: the outcomes alone).
 """
 from __future__ import annotations
 
@@ -22,10 +24,11 @@ class EpisodesError(InputError):
     """A bad command line: one line, exit code 2."""
 
 
-def parse(argv: list[str]) -> tuple[list[int], Path, list[str]]:
+def parse(argv: list[str]) -> tuple[list[int], Path, list[str], bool]:
     ap = argparse.ArgumentParser(prog="python -m flows.episodes", description=__doc__.splitlines()[0])
     ap.add_argument("--only", required=True, help="episode indices, comma-separated (as the run numbers them)")
     ap.add_argument("--videos", default="episodes", help="folder for one mp4 per episode (default: episodes)")
+    ap.add_argument("--quiet", action="store_true", help="only the outcomes, not each episode's log")
     a, overrides = ap.parse_known_args(argv)
     try:
         only = sorted({int(s) for s in a.only.split(",") if s.strip()})
@@ -33,14 +36,35 @@ def parse(argv: list[str]) -> tuple[list[int], Path, list[str]]:
         raise EpisodesError(f"episodes: --only: comma-separated episode indices, got '{a.only}'") from None
     if not only:
         raise EpisodesError("episodes: --only: no episode index given")
-    return only, Path(a.videos), overrides
+    return only, Path(a.videos), overrides, not a.quiet
+
+
+def show_episode_log() -> None:
+    """The evaluation's own lines (the grasp taken, fingers that closed on nothing, a resampled plan or
+    step, a lost track) on stderr, prefixed by the stage: what an episode did on its way to its outcome.
+    In a run they are dropped (its episodes run in worker processes, whose logging is not set up)."""
+    import logging
+
+    from tqdm import tqdm
+
+    class AboveTheBar(logging.Handler):  # a line of its own, not glued to the progress bar's
+        def emit(self, record):
+            tqdm.write(self.format(record), file=sys.stderr)
+
+    out = AboveTheBar()
+    out.setFormatter(logging.Formatter("  %(message)s"))
+    log = logging.getLogger("marionette.eval")
+    log.disabled = False  # Prefect's logging set-up disables the loggers that exist before it
+    log.setLevel(logging.INFO)
+    log.addHandler(out)
+    log.propagate = False
 
 
 def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
     from flows.report import write_video
     from flows.train import DAG, evaluate_policy, run
 
-    only, videos, overrides = parse(argv)
+    only, videos, overrides, verbose = parse(argv)
     cfg = compose(overrides)
     episodes = int(cfg.eval.episodes)
     if only[-1] >= episodes:
@@ -50,6 +74,8 @@ def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
     evaluate = next(n for n in DAG if n.name == "evaluate")
     plugins = [settings.plugin(k) for k in (evaluate.kind, *evaluate.uses)]
     videos.mkdir(parents=True, exist_ok=True)
+    if verbose:  # after the DAG's run: Prefect sets up logging as it starts
+        show_episode_log()
     results = []
     for i in only:  # the evaluate node's own call, on one episode
         res = evaluate_policy(*plugins, refs["trained"].load(), refs["mesh"].load(), refs["prompter"].load(),

@@ -187,7 +187,8 @@ def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_
 
 def test_an_episode_replayed_from_the_cache_is_the_run_s_episode(workdir):
     """``flows.episodes`` replays episode 0 of the cached TINY run: the same outcome as the run's
-    evaluation, a video of it, and nothing of the DAG computed again."""
+    evaluation, a video of it, the episode's own log (the grasp it took), and nothing of the DAG
+    computed again."""
     root, env = workdir
     run = _train(root, TINY, env)
     assert run.returncode == 0, run.stderr[-4000:]
@@ -196,10 +197,12 @@ def test_an_episode_replayed_from_the_cache_is_the_run_s_episode(workdir):
     out = subprocess.run([sys.executable, "-m", "flows.episodes", *TINY, "--only", "0", "--videos", "replays"],
                          cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-4000:]
-    line = re.search(r"^episode 0: (success|failure: \w+) after \d+ steps.*video (\S+\.mp4)$", out.stdout, re.M)
+    line = re.search(r"^episode 0: (success|failure: \w+) after (\d+) steps.*video (\S+\.mp4)$", out.stdout, re.M)
     assert line, out.stdout[-3000:]
+    if int(line.group(2)):  # the policy stepped: the object was grasped, and the log says which grasp
+        assert re.search(r"^  grasp \d+ of \d+: width 0\.\d+ m", out.stderr, re.M), out.stderr[-3000:]
     assert (line.group(1) == "success") == bool(won), (line.group(1), run.stdout[-2000:])
-    assert (root / line.group(2)).stat().st_size > 1000
+    assert (root / line.group(3)).stat().st_size > 1000
     assert sorted((root / ".marionette" / "artifacts").rglob("*.joblib")) == before
 
 
