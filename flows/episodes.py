@@ -41,8 +41,9 @@ def parse(argv: list[str]) -> tuple[list[int], Path, list[str], bool]:
 
 def show_episode_log() -> None:
     """The evaluation's own lines (the grasp taken, fingers that closed on nothing, a resampled plan or
-    step, a lost track) on stderr, prefixed by the stage: what an episode did on its way to its outcome.
-    In a run they are dropped (its episodes run in worker processes, whose logging is not set up)."""
+    step, a lost track) on stderr: what an episode did on its way to its outcome. Nothing sets their
+    level otherwise (Python's default shows warnings alone), and in a run the episodes run in worker
+    processes whose logging is not set up."""
     import logging
 
     from tqdm import tqdm
@@ -54,7 +55,6 @@ def show_episode_log() -> None:
     out = AboveTheBar()
     out.setFormatter(logging.Formatter("  %(message)s"))
     log = logging.getLogger("marionette.eval")
-    log.disabled = False  # Prefect's logging set-up disables the loggers that exist before it
     log.setLevel(logging.INFO)
     log.addHandler(out)
     log.propagate = False
@@ -74,7 +74,7 @@ def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
     evaluate = next(n for n in DAG if n.name == "evaluate")
     plugins = [settings.plugin(k) for k in (evaluate.kind, *evaluate.uses)]
     videos.mkdir(parents=True, exist_ok=True)
-    if verbose:  # after the DAG's run: Prefect sets up logging as it starts
+    if verbose:
         show_episode_log()
     results = []
     for i in only:  # the evaluate node's own call, on one episode
