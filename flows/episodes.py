@@ -12,6 +12,7 @@ grasp that closed on nothing, a plan or step sampled again, a lost track) is pri
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -39,25 +40,22 @@ def parse(argv: list[str]) -> tuple[list[int], Path, list[str], bool]:
     return only, Path(a.videos), overrides, not a.quiet
 
 
-def show_episode_log() -> None:
+def episode_log():
     """The evaluation's own lines (the grasp taken, fingers that closed on nothing, a resampled plan or
-    step, a lost track) on stderr: what an episode did on its way to its outcome. Nothing sets their
-    level otherwise (Python's default shows warnings alone), and in a run the episodes run in worker
-    processes whose logging is not set up."""
+    step, a lost track) on stderr while the context lasts, each above the progress bar (tqdm's redirect):
+    what an episode did on its way to its outcome. Nothing sets their level otherwise (Python's default
+    shows warnings alone), and in a run the episodes run in worker processes whose logging is not set up."""
     import logging
 
-    from tqdm import tqdm
+    from tqdm.contrib.logging import logging_redirect_tqdm
 
-    class AboveTheBar(logging.Handler):  # a line of its own, not glued to the progress bar's
-        def emit(self, record):
-            tqdm.write(self.format(record), file=sys.stderr)
-
-    out = AboveTheBar()
-    out.setFormatter(logging.Formatter("  %(message)s"))
     log = logging.getLogger("marionette.eval")
+    out = logging.StreamHandler(sys.stderr)
+    out.setFormatter(logging.Formatter("  %(message)s"))
     log.setLevel(logging.INFO)
     log.addHandler(out)
     log.propagate = False
+    return logging_redirect_tqdm(loggers=[log])
 
 
 def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
@@ -74,16 +72,16 @@ def replay(argv: list[str]) -> list[tuple[int, object, Path | None]]:
     evaluate = next(n for n in DAG if n.name == "evaluate")
     plugins = [settings.plugin(k) for k in (evaluate.kind, *evaluate.uses)]
     videos.mkdir(parents=True, exist_ok=True)
-    if verbose:
-        show_episode_log()
     results = []
-    for i in only:  # the evaluate node's own call, on one episode
-        res = evaluate_policy(*plugins, refs["trained"].load(), refs["mesh"].load(), refs["prompter"].load(),
-                              params["eval_task"], {**params["eval"], "record_video": True, "only": [i]})
-        path = None
-        if res.video is not None:
-            path = write_video(res.video, videos / f"{cfg.task.name}_{res.robot}_episode{i:03d}.mp4", res.video_fps)
-        results.append((i, res.episodes[0], path))
+    with episode_log() if verbose else contextlib.nullcontext():
+        for i in only:  # the evaluate node's own call, on one episode
+            res = evaluate_policy(*plugins, refs["trained"].load(), refs["mesh"].load(), refs["prompter"].load(),
+                                  params["eval_task"], {**params["eval"], "record_video": True, "only": [i]})
+            path = None
+            if res.video is not None:
+                path = write_video(res.video, videos / f"{cfg.task.name}_{res.robot}_episode{i:03d}.mp4",
+                                   res.video_fps)
+            results.append((i, res.episodes[0], path))
     return results
 
 

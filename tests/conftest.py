@@ -1,8 +1,9 @@
 """One Prefect API server for the test session (one per xdist worker), which the runs the tests start
 reach through ``PREFECT_API_URL``, as a user's runs reach a standing server (README, "Runners and
-parallel sweeps"). Without it every ``flows.train`` a test starts brings up its own temporary server, 5-10 s
-each on an idle machine and a few dozen in the default run (793 s against 674 s with this, one clone). The tests of that temporary server's
-start (two runs at once in one fresh directory) take ``PREFECT_API_URL`` out of their runs' environment.
+parallel sweeps"). Without it every ``flows.train`` a test starts brings up its own temporary server,
+5-10 s each on an idle machine and a few dozen in the default run (793 s against 674 s with this, one
+clone). The tests of that temporary server's start (two runs at once in one fresh directory) take
+``PREFECT_API_URL`` out of their runs' environment.
 An API already set in the environment is used as it is."""
 from __future__ import annotations
 
