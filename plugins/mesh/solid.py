@@ -3,6 +3,8 @@ completed by the stated assumptions (the mirror about the visible rim; else the 
 seen top), and its closed surface by marching cubes. ``stereo.py`` documents the assumptions."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -19,7 +21,10 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     """Occupancy grid (bool, x y z) of the mirrored solid in the mesh frame, and its first voxel's centre."""
     local = local[local[:, 2] > -0.01]  # nothing below the support plane
     round_x = round_axis_x(local)
-    x0 = round_x if round_x is not None else mirror_plane(local, rim_quantile)
+    body = body_circles(local) if round_x is None else None
+    if body is not None and not body.holds(local):
+        body = None  # circles in some slices (a column's, a book's edges), not a round body beside a handle
+    x0 = round_x if round_x is not None else body.x if body is not None else mirror_plane(local, rim_quantile)
     lo = np.array([local[:, 0].min(), local[:, 1].min(), 0.0]) - 2 * voxel
     lo[2] = 0.5 * voxel  # the lowest voxel centres half a voxel up: the surface's bottom on the plane
     # far enough back for the mirror image, and for every seen point (the mirror may be refused)
@@ -32,8 +37,14 @@ def carve(local: np.ndarray, depth: np.ndarray, mask: np.ndarray, K: np.ndarray,
     mirrored = grid.copy()
     mirrored[:, 0] = 2 * x0 - mirrored[:, 0]
     both = seen & visible_solid(mirrored, depth, mask, K, T_cam_mesh, tol).reshape(shape)
+    if body is not None:  # the body mirrored through its axis, the handle only as the view allows it:
+        # mirrored whole, a handle seen turned towards the camera would grow a twin behind
+        in_body = body.contains(grid, voxel).reshape(shape)
+        thin = visible_solid(grid, depth, mask, K, T_cam_mesh, tol, max_behind=REFUSED_THICKNESS).reshape(shape)
+        cells = footprint(seen_points(depth, mask, K, T_cam_mesh), lo, shape, voxel)
+        both = (both & in_body) | (thin & cells[:, :, None] & ~in_body)
     if explains(both, local, lo, voxel) >= MIRROR_KEEPS:
-        if round_x is not None:  # a cup or a jug: its inside, hidden behind the near rim, is empty
+        if round_x is not None or body is not None:  # a cup or a jug: its inside, hidden behind the near rim, is empty
             both &= ~hidden_inside(seen_points(depth, mask, K, T_cam_mesh), x0, lo, shape, voxel)[:, :, None]
         return both, lo
     # the mirror must not cut away what was seen (a flat or lopsided object is not symmetric about it):
@@ -195,19 +206,44 @@ BODY_ON = 0.6  # a slice whose circle holds this share of its points (a mug's ha
 BODY_RMS = 0.002  # ... within this RMS (metres; stereo points are noisier than the RGB-D ones) ...
 BODY_ARC_DEG = 75.0  # ... over at least this arc ...
 BODY_SLICES = 0.5  # ... in at least this share of the slices: a round body, with a handle or without
+BODY_HOLDS = 0.7  # the share of the seen points within its circles, for the body to be mirrored about its axis
+BODY_STEP = 0.25  # and the most its radius changes from one slice to the next, as a share of its median
 
 
-def body_axis_y(local: np.ndarray) -> float | None:
-    """y (across the view) of a round body's vertical axis, a mug's with its handle too, in the mesh frame:
-    the median centre of the slices' circles; None when the object is not round. The footprint's centre
-    is pulled sideways by a handle seen in profile (by half its length: 1.7 cm on the mugs, so a mug
-    tracked turned half round was believed 3.4 cm from where it was). Along the view the footprint's
-    centre is as near the axis as the circles' (both within 0.4 cm on the mugs; the mirror plane was 1.9 cm
-    in front of it)."""
+@dataclass(frozen=True)
+class BodyCircles:
+    """A round body's vertical axis (mesh frame) and its radius at each slice's height."""
+
+    x: float
+    y: float
+    heights: np.ndarray  # the slices' mid-heights (m), rising
+    radii: np.ndarray
+
+    def holds(self, local: np.ndarray) -> bool:
+        """Whether the object is this body and a handle: most of its points within the circles, whose
+        radius changes little from slice to slice (a book's edges fit circles, of radii jumping 1.3 -> 2.9 cm)."""
+        smooth = np.abs(np.diff(self.radii)).max() <= BODY_STEP * np.median(self.radii)
+        return bool(smooth and self.contains(local, 2 * ROUND_TOL).mean() >= BODY_HOLDS)
+
+    def contains(self, points: np.ndarray, voxel: float) -> np.ndarray:
+        """Which points lie within the body (its radius at their height, interpolated; a voxel's slack)."""
+        r = np.interp(points[:, 2], self.heights, self.radii)
+        return np.hypot(points[:, 0] - self.x, points[:, 1] - self.y) <= r + 0.5 * voxel
+
+
+def body_circles(local: np.ndarray) -> BodyCircles | None:
+    """A round body, a mug's with its handle too, in the mesh frame: the median centre of the horizontal
+    slices' circles (each fitted on the points near it, so a handle does not pull it) and each slice's
+    radius; None when the object is not round. Its y (across the view) is the mesh's origin
+    (``body_axis_y``); its x, the plane a mug's body is mirrored about: a handle in profile spoils too
+    many slices for ``round_axis_x``, and the mirror through the silhouette's edges (one of them the
+    handle's) cut the seen inner back wall away, so the mug's far side was a 4 cm shell behind the near
+    one, open at the bottom (place's mug 1.6 cm short of its back below the handle), and it fitted the
+    camera's mask better upside down."""
     local = local[local[:, 2] > -0.01]
     z = local[:, 2]
     bands = np.arange(z.min() + ROUND_BAND, z.max() - ROUND_BAND, ROUND_BAND)
-    centres = []  # y of each slice's circle, where the slice is one but for a handle
+    found = []  # (mid-height, centre, radius) of each slice that is one circle but for a handle
     for lo in bands:
         xy = local[(z >= lo) & (z < lo + ROUND_BAND), :2]
         if len(xy) < 30:
@@ -217,10 +253,25 @@ def body_axis_y(local: np.ndarray) -> float | None:
             continue
         rms = float(np.sqrt(np.mean((np.linalg.norm(xy[on] - c, axis=1) - r) ** 2)))
         if rms <= BODY_RMS and arc_deg(xy[on], c) >= BODY_ARC_DEG:
-            centres.append(c[1])
-    if len(centres) < max(BODY_SLICES * len(bands), 2):
+            found.append((lo + 0.5 * ROUND_BAND, c, r))
+    if len(found) < max(BODY_SLICES * len(bands), 2):
         return None
-    return float(np.median(centres))
+    h = np.array([f[0] for f in found])
+    c = np.median(np.array([f[1] for f in found]), axis=0)
+    # the lowest and highest slices stand for the body down to the table and up to its rim
+    h = np.concatenate([[0.0], h, [z.max()]])
+    r = np.array([f[2] for f in found])
+    return BodyCircles(float(c[0]), float(c[1]), h, np.concatenate([r[:1], r, r[-1:]]))
+
+
+def body_axis_y(local: np.ndarray) -> float | None:
+    """y (across the view) of a round body's vertical axis, a mug's with its handle too, in the mesh frame;
+    None when the object is not round. The footprint's centre is pulled sideways by a handle seen in
+    profile (by half its length: 1.7 cm on the mugs, so a mug tracked turned half round was believed 3.4 cm
+    from where it was). Along the view the footprint's centre is as near the axis as the circles' (both
+    within 0.4 cm on the mugs; the mirror plane was 1.9 cm in front of it)."""
+    body = body_circles(local)
+    return None if body is None else body.y
 
 
 def mirror_plane(local: np.ndarray, side: float) -> float:

@@ -7,7 +7,10 @@
    surface the disparity sees there (carving), above the support plane, and so does its mirror image. The
    mirror is the stated assumption that completes the unseen back: **the object is mirror-symmetric about
    the vertical plane through its visible rim, across the camera's horizontal viewing direction** (the
-   seed completes single views the same way). Where the mirror would cut away what was seen (a flat
+   seed completes single views the same way); a round body (circles in its horizontal slices) is
+   mirrored through its axis instead, and one beside a handle (a mug's) only within its circles, the
+   handle kept as the view allows it (mirrored, a handle turned towards the camera would grow a twin).
+   Where the mirror would cut away what was seen (a flat
    or lopsided object), a low object stands on its seen footprint; a closed one (its footprint encloses
    no unseen inside) is solid under each seen part of its top, down to the table (a second stated
    assumption: **no overhang hides empty space under a seen top**), an open one and the rest a thin

@@ -137,12 +137,11 @@ def test_a_low_object_is_solid_under_its_seen_top_and_an_open_one_stays_hollow(s
     assert max(errors.values()) < 0.3, errors
 
 
-def test_a_round_jug_is_completed_about_its_axis_and_a_mug_with_its_handle_is_not(scene_of):
+def test_a_round_jug_is_completed_about_its_axis(scene_of):
     """The mirror through the silhouette's edge points sat 1.5 cm in front of a round body's axis: the
     pitcher came out 4.5 cm deep for its 6 cm, so its mesh had no axis of symmetry and its tracked turn
     about it was noise in every demonstration. Through the centre of its slices' circles it is as deep
-    as it is wide, and symmetric; the mug, whose handle the view shows, keeps the mirror of its rim."""
-    from plugins.mesh import solid
+    as it is wide, and symmetric."""
     from plugins.mesh.rgbd import RgbdMesh
     from registry import symmetry
 
@@ -155,13 +154,31 @@ def test_a_round_jug_is_completed_about_its_axis_and_a_mug_with_its_handle_is_no
     assert symmetry.find_axis(jug.vertices, jug.faces) is not None
     assert mesh_quality({jug.name: jug}, {})["mesh_chamfer_m"] < 0.0045
 
-    task, cap, prompts, _ = scene_of("place")
+
+@pytest.mark.parametrize("task_name", ["place", "align"])
+def test_a_mug_seen_with_its_handle_in_profile_has_its_whole_body(scene_of, task_name):
+    """A handle in profile spoils too many slices for a body of revolution, and the mirror through the
+    silhouette's edges (one of them the handle's) cut the seen inner back wall away: the mug's far side
+    was a 4 cm shell behind its near one, 1.5 cm deep below the handle for its 6.4 cm (and the rollout's
+    tracker fitted it to the camera's mask better upside down). Its body, mirrored through the axis of
+    its slices' circles, is as deep as it is wide at every height."""
+    from plugins.mesh import solid
+    from plugins.mesh.rgbd import RgbdMesh
+
+    task, cap, prompts, _ = scene_of(task_name)
     masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
     plugin = RgbdMesh()
     K = np.asarray(cap.camera.K, float)
     mug = plugin.reconstruct(cap, masks, prompts.grasp)
     pts = se3.apply(se3.inv(mug.T_cam_mesh), plugin.observed_points(cap, masks.of(prompts.grasp, 0), K, prompts.grasp))
-    assert solid.round_axis_x(pts) is None
+    assert solid.round_axis_x(pts) is None  # the case in question: not a body of revolution, for its handle
+    tm = mug.to_trimesh()
+    for z in np.arange(0.01, 0.09, 0.01):  # along the view, through the axis
+        cut = tm.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0]).vertices
+        depth = np.ptp(cut[np.abs(cut[:, 1]) < 0.01, 0])
+        assert abs(depth / (2 * task["grasp"]["dims"]["radius"]) - 1) < 0.1, (z, depth)
+    mug.truth = {**cap.truth, "stereo_scene": cap.stereo_scene}
+    assert mesh_quality({mug.name: mug}, {})["mesh_chamfer_m"] < 0.0038
 
 
 @pytest.mark.parametrize("task_name", ["place", "align"])

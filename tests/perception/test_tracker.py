@@ -223,9 +223,10 @@ def test_a_bounded_reregistration_skips_the_far_starts_and_finds_the_same_pose(p
 
 
 def test_a_resting_mug_is_registered_turned_the_way_its_handle_shows():
-    """Align's green mug at rest in eight scenes at random turns, on its stereo mesh (the default): ICP
-    leaves the turn about its axis where its start put it (the handle is a tenth of the points), so four
-    come out 30-132 deg off; turned by the handle's silhouette, none does and the median is a few deg."""
+    """Align's green mug at rest in eight scenes at random turns, on its stereo mesh: ICP leaves the turn
+    about its axis near where its start put it (the handle is a tenth of the points): 3-19 deg off on
+    the whole-bodied mesh (four of eight 30-132 deg off when the mesh's back was a shell); turned by the
+    handle's silhouette, each is within 10 deg, and two are 5 deg or more nearer than ICP's."""
     from plugins.capture.sim import SimCapture
     from plugins.mesh.stereo import StereoMesh
     from plugins.prompter.template import TemplatePrompter
@@ -250,5 +251,6 @@ def test_a_resting_mug_is_registered_turned_the_way_its_handle_shows():
             assert ok, scene
             errs[px].append(abs(np.degrees(Rotation.from_matrix(gt[:3, :3].T @ T[:3, :3]).as_euler("zyx")[0])))
     handle, icp_only = np.array(errs[12]), np.array(errs[0])
-    assert np.median(handle) < 10.0 and (handle > 30).sum() <= 1, np.round(handle, 1)
-    assert (icp_only > 30).sum() >= (handle > 30).sum() + 2, (np.round(icp_only, 1), np.round(handle, 1))
+    assert handle.max() < 10.0, np.round(handle, 1)
+    assert (handle <= icp_only + 1.0).all() and (icp_only - handle >= 5.0).sum() >= 2, (np.round(icp_only, 1),
+                                                                                         np.round(handle, 1))
