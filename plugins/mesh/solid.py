@@ -208,6 +208,8 @@ BODY_ARC_DEG = 75.0  # ... over at least this arc ...
 BODY_SLICES = 0.5  # ... in at least this share of the slices: a round body, with a handle or without
 BODY_HOLDS = 0.7  # the share of the seen points within its circles, for the body to be mirrored about its axis
 BODY_STEP = 0.25  # and the most its radius changes from one slice to the next, as a share of its median
+HANDLE_OUT = 0.01  # a handle: points this far (m) beyond the body's circles ...
+HANDLE_SHARE = 0.02  # ... at least this share of the seen points (place's mug 6%; a flared bowl's rim none)
 
 
 @dataclass(frozen=True)
@@ -221,14 +223,23 @@ class BodyCircles:
 
     def holds(self, local: np.ndarray) -> bool:
         """Whether the object is this body and a handle: most of its points within the circles, whose
-        radius changes little from slice to slice (a book's edges fit circles, of radii jumping 1.3 -> 2.9 cm)."""
+        radius changes little from slice to slice (a book's edges fit circles, of radii jumping 1.3 -> 2.9 cm),
+        and a few well beyond them. Without a handle (stack's flared blue bowl, refused by ``round_axis_x``)
+        the rim mirror stays: mirrored about its axis the bowl's Chamfer fell 6.0 -> 4.3 mm, but its track
+        as a still target wandered 2.5-3.3 cm and stack's filter kept none of its demos."""
         smooth = np.abs(np.diff(self.radii)).max() <= BODY_STEP * np.median(self.radii)
-        return bool(smooth and self.contains(local, 2 * ROUND_TOL).mean() >= BODY_HOLDS)
+        handle = self.beyond(local) > HANDLE_OUT
+        return bool(smooth and self.contains(local, 2 * ROUND_TOL).mean() >= BODY_HOLDS
+                    and handle.mean() >= HANDLE_SHARE)
+
+    def beyond(self, points: np.ndarray) -> np.ndarray:
+        """How far (m) each point lies outside the body's circle at its height (negative inside)."""
+        r = np.interp(points[:, 2], self.heights, self.radii)
+        return np.hypot(points[:, 0] - self.x, points[:, 1] - self.y) - r
 
     def contains(self, points: np.ndarray, voxel: float) -> np.ndarray:
         """Which points lie within the body (its radius at their height, interpolated; a voxel's slack)."""
-        r = np.interp(points[:, 2], self.heights, self.radii)
-        return np.hypot(points[:, 0] - self.x, points[:, 1] - self.y) <= r + 0.5 * voxel
+        return self.beyond(points) <= 0.5 * voxel
 
 
 def body_circles(local: np.ndarray) -> BodyCircles | None:

@@ -181,6 +181,27 @@ def test_a_mug_seen_with_its_handle_in_profile_has_its_whole_body(scene_of, task
     assert mesh_quality({mug.name: mug}, {})["mesh_chamfer_m"] < 0.0038
 
 
+def test_a_round_body_without_a_handle_keeps_the_mirror_of_its_rim(scene_of):
+    """Only a body beside a handle is mirrored through its circles' axis. Stack's flared blue bowl, which
+    ``round_axis_x`` refuses too, came out closer so (Chamfer 6.0 -> 4.3 mm), but its track as a still
+    target then wandered 2.5-3.3 cm and stack's filter kept none of its demos; the mug's handle counts."""
+    from plugins.mesh import solid
+    from plugins.mesh.rgbd import RgbdMesh
+
+    seen = {}
+    for task_name, which in (("stack", "target"), ("place", "grasp")):
+        task, cap, prompts, _ = scene_of(task_name)
+        name = getattr(prompts, which)
+        masks = ColorSegmenter().segment(cap.stereo_video(), prompts.objects)
+        plugin = RgbdMesh()
+        mesh = plugin.reconstruct(cap, masks, name)
+        pts = se3.apply(se3.inv(mesh.T_cam_mesh), plugin.observed_points(
+            cap, masks.of(name, 0), np.asarray(cap.camera.K, float), name))
+        body = solid.body_circles(pts)
+        seen[task_name] = (solid.round_axis_x(pts), body is not None and body.holds(pts))
+    assert seen["stack"] == (None, False) and seen["place"] == (None, True), seen
+
+
 @pytest.mark.parametrize("task_name", ["place", "align"])
 def test_a_mug_mesh_has_its_origin_on_the_mug_axis_not_pulled_aside_by_its_handle(scene_of, task_name):
     """Seen with its handle in profile, the footprint's centre is 1.7 cm off the mug's axis; on the axis,

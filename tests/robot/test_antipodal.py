@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from plugins.grasp.antipodal import AntipodalGrasp, SurfaceField, ray_first_hit
 from registry import se3
-from registry.artifacts import GripperSpec
+from registry.artifacts import GripperSpec, Mesh
 from tests.robot._scene import MUG_R, box_mesh, mug_mesh, robot_options
 
 
@@ -92,3 +93,43 @@ def test_empty_when_nothing_fits(gripper):
     T = se3.trans(0.5, 0, 0.15)
     assert gp.propose(Mesh("big", big.vertices, big.faces), T, box_mesh([0.1] * 3), se3.trans(3, 3, 0),
                       np.tile(T, (5, 1, 1)), gripper) == []
+
+
+def _mug_with_handle_arms():
+    """``mug_mesh`` with the arms joining its handle to the body, and points on the handle's surface."""
+    m = mug_mesh()
+    parts = []
+    for pos, size in (([MUG_R + 0.025, 0, 0.045], [0.008, 0.01, 0.05]), ([MUG_R + 0.0125, 0, 0.07], [0.025, 0.01, 0.008]),
+                      ([MUG_R + 0.0125, 0, 0.02], [0.025, 0.01, 0.008])):
+        part = trimesh.creation.box(size)
+        part.apply_translation(pos)
+        parts.append(part)
+    both = trimesh.util.concatenate([trimesh.Trimesh(m.vertices, m.faces)] + parts[1:])
+    pts = np.vstack([trimesh.sample.sample_surface(p, 3000, seed=0)[0] for p in parts])
+    return Mesh("purple mug", both.vertices, both.faces), pts[pts[:, 0] > MUG_R + 0.002]
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+def test_the_clearance_keeps_the_open_hand_off_a_mugs_handle(robot):
+    """The tracked mug is a few mm off: a finger planned to pass its handle by 0.5 mm tipped it over
+    (place on the ur5). With 5 mm of clearance no sphere of an open hand around the body (the handle
+    outside its jaw) comes within 4 mm of the handle."""
+    g = robot_options(robot)["gripper"]
+    spec = GripperSpec(spheres=np.asarray(g["spheres"]), max_opening=g["max_opening"], min_width=0.0)
+    mug, handle = _mug_with_handle_arms()
+    T_wo = se3.trans(0.5, -0.1, 0.0)
+    tree = cKDTree(handle + T_wo[:3, 3])
+
+    def gaps(clearance):
+        grasps = AntipodalGrasp(n_samples=600, seed=0, clearance=clearance, max_grasps=100_000).propose(
+            mug, T_wo, None, np.eye(4), np.zeros((0, 4, 4)), spec)
+        out = []
+        for gr in (gr for gr in grasps if abs(gr.width - 2 * MUG_R) < 0.004):  # across the body
+            d, _ = tree.query(_sphere_centres(T_wo @ gr.T_obj_ee, spec.spheres))
+            out.append(float((d - spec.spheres[:, 3]).min()))
+        return np.array(out)
+
+    tight, clear = gaps(0.0), gaps(0.005)
+    assert (tight < 0.004).sum() > 10  # without it, many open hands pass the handle closer
+    assert len(clear) > 0.5 * len(tight) and clear.min() >= 0.004
+
