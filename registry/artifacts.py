@@ -199,6 +199,7 @@ class GripperSpec:
     spheres: np.ndarray  # N x 4 [x, y, z, r] in the grasp frame, hand fully open (collision proxy)
     max_opening: float  # metres between the fingers fully open
     min_width: float  # narrowest object width (m) the fingers can hold
+    padding: float = 0.0  # m the grasp filter adds to every sphere against the grasped object (its pose is tracked)
 
 
 @dataclass

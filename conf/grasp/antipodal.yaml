@@ -12,7 +12,7 @@ w_antipodal: 1.0        # score weights
 w_top: 0.5
 w_centre: 0.5
 table_z: 0.0
-clearance: 0.005        # m added to every sphere against the grasped object (its tracked pose is mm off)
+clearance: 0.0          # extra margin added to every sphere radius (m)
 max_grasps: 64
 w_com: 1.0              # score for a closing axis through the centre of mass (no twist in the hand)
 max_com_offset: 0.04    # m; farther and gravity twists the object about the fingers (a rim pinch)

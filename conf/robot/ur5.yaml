@@ -45,3 +45,7 @@ gripper:
     - [0.0, 0.0, -0.093, 0.025]
     - [0.0, -0.04, -0.093, 0.025]
     - [0.0, 0.0, -0.16, 0.05]       # wrist
+  # kept from the grasped object by the grasp filter, for its tracked pose's few mm: a finger planned 0.5 mm
+  # past place's mug handle tipped the mug (12 of 20 slips; 5 mm: none). The panda keeps none: its palm
+  # must pass close under place's nozzle, and 3-5 mm left it 0-4 grasps there
+  padding: 0.005

@@ -8,8 +8,8 @@
 3. Score = antipodality + approach from above (weighted) + closeness of the grasp to the object's centre.
 4. Filter with the gripper's spheres (``gripper.spheres``, [x, y, z, r] in the grasp frame, the hand
    fully open): at the initial object pose no sphere may go below the table (z < r), into the target or
-   within ``clearance`` of the object itself (its tracked pose is a few mm off); at every planned
-   ``final_poses`` (K x 4 x 4 world poses of the object) no sphere may come within its radius of the target.
+   within the hand's ``padding`` of the object itself; at every planned ``final_poses`` (K x 4 x 4 world
+   poses of the object) no sphere may come within its radius of the target.
 
 Ray casting and distances are plain numpy/scipy (no rtree/embree): Möller-Trumbore on all faces, and a
 dense surface sample in a KD-tree with the sample's face normal for the inside/outside sign.
@@ -138,7 +138,7 @@ class AntipodalGrasp(GraspPlugin):
         w_top: float = 0.5
         w_centre: float = 0.5
         table_z: float = 0.0
-        clearance: float = 0.005  # m added to every sphere against the grasped object (its tracked pose is mm off)
+        clearance: float = 0.0  # extra margin added to every sphere radius (m)
         max_grasps: int = 64
         w_com: float = 1.0  # score for a closing axis through the centre of mass (no twist in the hand)
         max_com_offset: float = 0.04  # m; farther and gravity twists the object about the fingers
@@ -256,10 +256,10 @@ class AntipodalGrasp(GraspPlugin):
             rr = np.broadcast_to(r, cw.shape[:2])
             ok = np.all(cw[..., 2] - self.table_z >= rr, axis=1)  # the table at the start
             stats["table"] = int(ok.sum())
-            # the object itself (hand fully open around it), with room for the tracked pose's error
+            # the object itself (hand fully open around it), with the hand's padding for the tracked pose's error
             obj_field = SurfaceField(tm, seed=self.seed)
             c_obj = (cw - T_world_obj[:3, 3]) @ R_wo  # world -> object frame
-            hit = obj_field.penetrates(c_obj.reshape(-1, 3), rr.reshape(-1), self.clearance)
+            hit = obj_field.penetrates(c_obj.reshape(-1, 3), rr.reshape(-1), self.clearance + gripper.padding)
             ok &= ~hit.reshape(len(idx), -1).any(1)
             stats["object"] = int(ok.sum())
             if target_mesh is not None:
@@ -279,9 +279,8 @@ class AntipodalGrasp(GraspPlugin):
                     if k == 0:
                         ok[sel[(c[..., 2] - self.table_z < np.tile(r, len(cs) // len(c_g))).any(1)]] = False
                     c_t = c @ T_tw[:3, :3].T + T_tw[:3, 3]
-                    # no clearance: at the planned final poses the hand works close to the target (the
-                    # panda's palm under place's nozzle); 5 mm there left none of place/panda's grasps
-                    hit = field.penetrates(c_t.reshape(-1, 3), np.tile(r, len(sel) * (len(cs) // len(c_g))))
+                    hit = field.penetrates(c_t.reshape(-1, 3), np.tile(r, len(sel) * (len(cs) // len(c_g))),
+                                           self.clearance)
                     ok[sel[hit.reshape(len(sel), -1).any(1)]] = False
                 stats["target"] = int(ok.sum())
             idx = idx[ok]

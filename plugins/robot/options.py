@@ -90,9 +90,11 @@ class GripperOptions:
     opening_scale: float = 1.0  # opening = scale * sum(finger joints) + offset
     opening_offset: float = 0.0
     spheres: tuple[tuple[float, float, float, float], ...] = ()  # [x, y, z, r] in the grasp frame
+    padding: float = 0.0  # m added to every sphere against the grasped object in the grasp filter (MoveIt's link padding)
 
     def __post_init__(self):
         check(self.max_opening > 0, "max_opening", "must be > 0")
+        check(self.padding >= 0, "padding", f"must be >= 0, got {self.padding}")
         check(not (self.add and self.joints), "joints", "give either the URDF's finger joints or add, not both")
 
 

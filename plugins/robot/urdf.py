@@ -75,7 +75,7 @@ class UrdfRobot(RobotPlugin):
     def gripper(self) -> GripperSpec:
         g = self.opts.gripper
         return GripperSpec(spheres=np.asarray(g.spheres, dtype=float).reshape(-1, 4),
-                           max_opening=self.max_opening, min_width=float(g.min_width))
+                           max_opening=self.max_opening, min_width=float(g.min_width), padding=float(g.padding))
 
     # -- MuJoCo
     def build_spec(self):

@@ -109,19 +109,19 @@ def _mug_with_handle_arms():
     return Mesh("purple mug", both.vertices, both.faces), pts[pts[:, 0] > MUG_R + 0.002]
 
 
-@pytest.mark.parametrize("robot", ["panda", "ur5"])
-def test_the_clearance_keeps_the_open_hand_off_a_mugs_handle(robot):
-    """The tracked mug is a few mm off: a finger planned to pass its handle by 0.5 mm tipped it over
-    (place on the ur5). With 5 mm of clearance no sphere of an open hand around the body (the handle
-    outside its jaw) comes within 4 mm of the handle."""
-    g = robot_options(robot)["gripper"]
-    spec = GripperSpec(spheres=np.asarray(g["spheres"]), max_opening=g["max_opening"], min_width=0.0)
+def test_the_ur5s_padding_keeps_its_open_hand_off_a_mugs_handle():
+    """The tracked mug is a few mm off: a ur5 finger planned to pass its handle by 0.5 mm tipped it over
+    (place). With the hand's 5 mm of padding no sphere of an open hand around the body (the handle outside
+    its jaw) comes within 4 mm of the handle."""
+    g = robot_options("ur5")["gripper"]
     mug, handle = _mug_with_handle_arms()
     T_wo = se3.trans(0.5, -0.1, 0.0)
     tree = cKDTree(handle + T_wo[:3, 3])
 
-    def gaps(clearance):
-        grasps = AntipodalGrasp(n_samples=600, seed=0, clearance=clearance, max_grasps=100_000).propose(
+    def gaps(padding):
+        spec = GripperSpec(spheres=np.asarray(g["spheres"]), max_opening=g["max_opening"], min_width=0.0,
+                           padding=padding)
+        grasps = AntipodalGrasp(n_samples=600, seed=0, max_grasps=100_000).propose(
             mug, T_wo, None, np.eye(4), np.zeros((0, 4, 4)), spec)
         out = []
         for gr in (gr for gr in grasps if abs(gr.width - 2 * MUG_R) < 0.004):  # across the body
@@ -129,7 +129,6 @@ def test_the_clearance_keeps_the_open_hand_off_a_mugs_handle(robot):
             out.append(float((d - spec.spheres[:, 3]).min()))
         return np.array(out)
 
-    tight, clear = gaps(0.0), gaps(0.005)
+    tight, padded = gaps(0.0), gaps(g["padding"])
     assert (tight < 0.004).sum() > 10  # without it, many open hands pass the handle closer
-    assert len(clear) > 0.5 * len(tight) and clear.min() >= 0.004
-
+    assert len(padded) > 0.5 * len(tight) and padded.min() >= 0.004
