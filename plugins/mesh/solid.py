@@ -209,7 +209,7 @@ BODY_SLICES = 0.5  # ... in at least this share of the slices: a round body, wit
 BODY_HOLDS = 0.7  # the share of the seen points within its circles, for the body to be mirrored about its axis
 BODY_STEP = 0.25  # and the most its radius changes from one slice to the next, as a share of its median
 HANDLE_OUT = 0.01  # a handle: points this far (m) beyond the body's circles ...
-HANDLE_SHARE = 0.02  # ... at least this share of the seen points (place's mug 6%; a flared bowl's rim none)
+HANDLE_SHARE = 0.02  # ... at least this share of the seen points (mugs: 7-8% beyond 6 mm; stack's bowl: none past 7 mm)
 
 
 @dataclass(frozen=True)
