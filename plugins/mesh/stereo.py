@@ -31,7 +31,8 @@ import cv2
 import numpy as np
 
 from plugins.common.o3d import open3d
-from plugins.mesh.solid import MeshError, body_axis_y, carve, surface
+from plugins.mesh.round_body import body_axis_y
+from plugins.mesh.solid import MeshError, carve, surface
 from registry import se3
 from registry.artifacts import Capture, Masks, Mesh
 from registry.contracts import MeshPlugin

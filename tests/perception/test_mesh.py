@@ -162,7 +162,7 @@ def test_a_mug_seen_with_its_handle_in_profile_has_its_whole_body(scene_of, task
     was a 4 cm shell behind its near one, 1.5 cm deep below the handle for its 6.4 cm (and the rollout's
     tracker fitted it to the camera's mask better upside down). Its body, mirrored through the axis of
     its slices' circles, is as deep as it is wide at every height."""
-    from plugins.mesh import solid
+    from plugins.mesh import round_body
     from plugins.mesh.rgbd import RgbdMesh
 
     task, cap, prompts, _ = scene_of(task_name)
@@ -171,7 +171,7 @@ def test_a_mug_seen_with_its_handle_in_profile_has_its_whole_body(scene_of, task
     K = np.asarray(cap.camera.K, float)
     mug = plugin.reconstruct(cap, masks, prompts.grasp)
     pts = se3.apply(se3.inv(mug.T_cam_mesh), plugin.observed_points(cap, masks.of(prompts.grasp, 0), K, prompts.grasp))
-    assert solid.round_axis_x(pts) is None  # the case in question: not a body of revolution, for its handle
+    assert round_body.round_axis_x(pts) is None  # the case in question: not a body of revolution, for its handle
     tm = mug.to_trimesh()
     for z in np.arange(0.01, 0.09, 0.01):  # along the view, through the axis
         cut = tm.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0]).vertices
@@ -185,7 +185,7 @@ def test_a_round_body_without_a_handle_keeps_the_mirror_of_its_rim(scene_of):
     """Only a body beside a handle is mirrored through its circles' axis. Stack's flared blue bowl, which
     ``round_axis_x`` refuses too, came out closer so (Chamfer 6.0 -> 4.3 mm), but its track as a still
     target then wandered 2.5-3.3 cm and stack's filter kept none of its demos; the mug's handle counts."""
-    from plugins.mesh import solid
+    from plugins.mesh import round_body
     from plugins.mesh.rgbd import RgbdMesh
 
     seen = {}
@@ -197,8 +197,8 @@ def test_a_round_body_without_a_handle_keeps_the_mirror_of_its_rim(scene_of):
         mesh = plugin.reconstruct(cap, masks, name)
         pts = se3.apply(se3.inv(mesh.T_cam_mesh), plugin.observed_points(
             cap, masks.of(name, 0), np.asarray(cap.camera.K, float), name))
-        body = solid.body_circles(pts)
-        seen[task_name] = (solid.round_axis_x(pts), body is not None and body.holds(pts))
+        body = round_body.body_circles(pts)
+        seen[task_name] = (round_body.round_axis_x(pts), body is not None and body.holds(pts))
     assert seen["stack"] == (None, False) and seen["place"] == (None, True), seen
 
 
