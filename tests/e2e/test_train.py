@@ -14,9 +14,9 @@ import pytest
 from flows.faults import SMALL, artifact_content
 from tests.e2e.conftest import train as _train
 
-# the fault harness's small config, one episode and a shorter training (what these tests check is the
-# cache, the resume and the keys, not the policy)
-TINY = [*SMALL, "eval.record_video=true", "eval.episodes=1", "policy.train_steps=100"]
+# the fault harness's small config, one episode, no video of it (15 s of rendering an evaluation) and a
+# shorter training (what these tests check is the cache, the resume and the keys, not the policy)
+TINY = [*SMALL, "eval.record_video=false", "eval.episodes=1", "policy.train_steps=100"]
 
 
 def _extra_plugin(root: Path) -> Path:

@@ -66,7 +66,6 @@ def _run(tmp_path, name, runner):
            "PREFECT_LOCAL_STORAGE_PATH": str(state / "p" / "results"), "MUJOCO_GL": "egl",
            "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "180", "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
     (state / "p").mkdir(parents=True, exist_ok=True)
-    env.pop("PREFECT_API_URL", None)
     script = tmp_path / "toy_runner.py"  # a file: calls are keyed by their source
     script.write_text(SCRIPT)
     out = subprocess.run([sys.executable, str(script), str(state), json.dumps(runner)], capture_output=True,
