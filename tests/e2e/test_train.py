@@ -14,9 +14,12 @@ import pytest
 from flows.faults import SMALL, artifact_content
 from tests.e2e.conftest import train as _train
 
-# the fault harness's small config, one episode, no video of it (15 s of rendering an evaluation) and a
-# shorter training (what these tests check is the cache, the resume and the keys, not the policy)
-TINY = [*SMALL, "eval.record_video=false", "eval.episodes=1", "policy.train_steps=100"]
+# the fault harness's small config with three scenes, every demo kept (its 41-frame videos jump too far
+# a frame for the filter in two of four), one episode, no video of it (15 s of rendering an evaluation)
+# and a shorter training: what these tests check is the cache, the resume and the keys, not the policy
+# or the filter, and each of their cold runs costs the test run more than a minute
+TINY = [*SMALL, "capture.n_scenes=3", "filter=none", "eval.record_video=false", "eval.episodes=1",
+        "policy.train_steps=50"]
 
 
 def _extra_plugin(root: Path) -> Path:
@@ -150,7 +153,7 @@ def test_out_of_tree_plugin_selected_from_the_command_line(workdir):
                    "policy.warmup_steps=5", "eval.episodes=1", "eval.record_video=false"]
     out = _train(root, args, env)
     assert out.returncode == 0, out.stderr[-4000:]
-    assert "demos kept: 2/4" in out.stdout and "every_other: odd scene" in out.stdout
+    assert "demos kept: 2/3" in out.stdout and "every_other: odd scene" in out.stdout
 
 
 def test_two_runs_at_once_in_a_fresh_directory_finish_with_the_artifacts_of_the_killed_and_resumed_run(workdir):
