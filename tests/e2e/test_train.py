@@ -14,12 +14,12 @@ import pytest
 from flows.faults import SMALL, artifact_content
 from tests.e2e.conftest import train as _train
 
-# the fault harness's small config with three scenes, every demo kept (its 41-frame videos jump too far
-# a frame for the filter in two of four), one episode, no video of it (15 s of rendering an evaluation)
-# and a shorter training: what these tests check is the cache, the resume and the keys, not the policy
-# or the filter, and each of their cold runs costs the test run more than a minute
-TINY = [*SMALL, "capture.n_scenes=3", "filter=none", "eval.record_video=false", "eval.episodes=1",
-        "policy.train_steps=50"]
+# the fault harness's small config with three scenes of 33 frames, every demo kept (its 41-frame videos
+# jump too far a frame for the filter in two of four), one episode, no video of it (15 s of rendering an
+# evaluation) and a shorter training: what these tests check is the cache, the resume and the keys, not
+# the policy or the filter, and each of their cold runs costs the test run more than a minute
+TINY = [*SMALL, "capture.n_scenes=3", "video.n_frames=33", "filter=none", "eval.record_video=false",
+        "eval.episodes=1", "policy.train_steps=50"]
 
 
 def _extra_plugin(root: Path) -> Path:

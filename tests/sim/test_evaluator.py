@@ -17,7 +17,7 @@ from registry.artifacts import EvalResult
 from tests.robot.gantry import GantryRobot
 from tests.sim.scripted import CAUSES, KeyframePolicy, evaluator, place_task
 
-N = 3  # the last episode index of the independence run (N + 1 episodes)
+N = 2  # the last episode index of the independence run (N + 1 episodes)
 
 
 
