@@ -8,7 +8,8 @@ target_still_m: 0.02   # in the camera frame: a moving camera moves the target t
 near_target_m: 0.05    # ... judged only while the grasped object is farther than this from the target
 min_valid: 0.9         # share of frames the tracker must have ...
 min_valid_end: 0.5     # ... and of the last fifth (a morphed object is lost and stays lost)
-final_tol_m: 0.03      # from the consensus final pose (the medoid of all demos' final poses)
+final_tol_m: 0.03      # from the consensus final pose (the medoid of all demos' final poses); a task's
+                       # demo_tol_m where tighter
 final_tol_deg: 20.0
 pass_through: 0.05     # share of points inside the other object ...
 pass_through_away_m: 0.05  # ... while this far from the demo's own end (a mug in a machine, a bowl in a bowl)

@@ -15,12 +15,17 @@ target:
   color: blue
   dims: {radius: 0.032, height: 0.09, wall: 0.006, handle: 0.035}
   mass: 0.3                  # kg, a ceramic mug (the rollout's target is a free body)
-  pose: {xyz: [0.60, 0.15, 0.0], yaw: 1.5707963}   # handle towards +y
+  # handle towards the camera and away from the arm (-y, +x): at the goal both handles are in view. With
+  # them towards +y (away from the camera) the green mug's final turn was the tracker's held guess: every
+  # demo ended 31-171 deg from the truth and the filter kept 0-2 of 15 (docs/design-notes.md, align)
+  pose: {xyz: [0.60, 0.15, 0.0], yaw: -0.7853982}
 scenes:
   region: {x: [0.38, 0.62], y: [-0.30, -0.08], yaw: [-3.14159265, 3.14159265]}
   min_clearance: 0.08
   demo_seed: 0
   eval_seed: 1000
+# the filter: a demo may end at most this far from the other demos' consensus (the rim leaves 1.5 cm)
+demo_tol_m: 0.015
 # resting on the target's rim, handles aligned
 goal: {xyz: [0.0, 0.0, 0.09], rpy: [0.0, 0.0, 0.0]}
 final_action: {type: set_down, via: [0.0, 0.0, 0.16]}

@@ -97,7 +97,7 @@ class Overlap:
 
 
 class TrajectoryFilter(FilterPlugin):
-    version = "4"
+    version = "5"
 
     @dataclass(frozen=True)
     class Options:
@@ -126,10 +126,11 @@ class TrajectoryFilter(FilterPlugin):
         pair = (meshes[prompts.grasp], meshes[prompts.target]) if meshes and prompts.grasp in meshes \
             and prompts.target in meshes else None
         points = pair[0].to_trimesh().sample(300, seed=np.random.default_rng(1)) if pair else None
-        reasons = [self._single(demo, track, prompts.target, self._apart(track, pair, prompts), points)
+        centre = pair[1].to_trimesh().centroid if pair else np.zeros(3)
+        reasons = [self._single(demo, track, prompts.target, self._apart(track, pair, prompts), points, centre)
                    for demo, track in zip(demos, tracks)]
         finals = np.stack([d.T_target_grasp[-1] for d in demos])
-        for i, r in enumerate(final_pose_outliers(finals, self.opts.final_tol_m, self.opts.final_tol_deg)):
+        for i, r in enumerate(final_pose_outliers(finals, self.final_tol(task), self.opts.final_tol_deg)):
             if not reasons[i] and r:
                 reasons[i] = r
         if meshes and prompts.grasp in meshes and prompts.target in meshes:
@@ -138,6 +139,13 @@ class TrajectoryFilter(FilterPlugin):
                 if not reasons[i] and r:
                     reasons[i] = r
         return FilterVerdict(keep=[not r for r in reasons], reasons=reasons)
+
+    def final_tol(self, task: dict) -> float:
+        """How far from the consensus a demo may end: ``final_tol_m``, or the task's ``demo_tol_m`` where
+        it declares a tighter one (a mug on another's rim: align kept two demos 1.9 and 2.0 cm off the
+        others, and the rollouts that followed them missed the rim's 1.5 cm by 2.1 cm)."""
+        own = (task or {}).get("demo_tol_m")
+        return self.opts.final_tol_m if own is None else min(self.opts.final_tol_m, float(own))
 
     def _pass_through(self, tracks: list[PoseTrack], grasp: Mesh, target: Mesh, gname: str,
                       tname: str) -> list[str]:
@@ -173,7 +181,7 @@ class TrajectoryFilter(FilterPlugin):
         return gap > self.opts.near_target_m
 
     def _single(self, demo: Demo, track: PoseTrack, target_name: str, apart: np.ndarray | None = None,
-                points: np.ndarray | None = None) -> str:
+                points: np.ndarray | None = None, centre: np.ndarray = np.zeros(3)) -> str:
         names = list(track.poses)
         valid = np.mean([track.valid[n].mean() for n in names])
         if valid < self.opts.min_valid:
@@ -195,7 +203,11 @@ class TrajectoryFilter(FilterPlugin):
             raise ValueError(f"filter=trajectory: the track has no target '{target_name}' "
                              f"(it has {', '.join(names)})")
         seen = track.valid[target_name] & (apart if apart is not None else True)
-        target = track.poses[target_name][seen, :3, 3]
+        # the body's centre, not the mesh's origin: a track flipped over a still mug (its origin at the
+        # base) moves its origin by the mug's height and the body not at all, and the demo, taken against
+        # the target's first pose, does not see it
+        Tt = track.poses[target_name][seen]
+        target = Tt[:, :3, :3] @ centre + Tt[:, :3, 3]
         if len(target) < 2:
             return ""
         # a median over a third of a second: the tracker's jitter on a still target is not motion

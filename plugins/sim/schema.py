@@ -204,9 +204,11 @@ class Task:
     dwell: float = 0.0  # seconds held at the end of the motion before the retract
     particles: Particles = field(default_factory=Particles)
     camera: CameraSpec = field(default_factory=CameraSpec)
+    demo_tol_m: Optional[float] = None  # the filter: how far from the others' consensus a demo may end (None: filter.final_tol_m)
 
     def __post_init__(self):
         check(bool(self.name.strip()), "name", "must not be empty")
+        check(self.demo_tol_m is None or self.demo_tol_m > 0, "demo_tol_m", f"must be > 0 (metres), got {self.demo_tol_m}")
         check(bool(self.prompt.strip()), "prompt", "must not be empty")
         check(self.release in RELEASES, "release", f"unknown release '{self.release}'"
               f"{did_you_mean(self.release, RELEASES)} (known: {', '.join(RELEASES)})")

@@ -86,6 +86,56 @@ def test_the_target_may_shift_only_while_the_object_is_at_it():
     assert v.keep == [True, True, True, False] and "target moves" in v.reasons[3], v.reasons
 
 
+def test_a_track_flipped_over_a_still_target_is_not_the_target_moving():
+    """A mug's mesh has its origin at its base: a track flipped upside down over the still mug (align's
+    blue mug, hidden behind the green one carried past it) moves the origin by the mug's height and the
+    body not at all. The body moved by as much is the target moving."""
+    import trimesh
+
+    from registry.artifacts import Mesh
+
+    mug = trimesh.creation.cylinder(radius=0.03, height=0.09)
+    mug.apply_translation((0, 0, 0.045))  # origin at the base
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    meshes = {"g": Mesh("g", np.asarray(box.vertices), np.asarray(box.faces)),
+              "t": Mesh("t", np.asarray(mug.vertices), np.asarray(mug.faces))}
+    n = 100
+    g = np.tile(np.eye(4), (n, 1, 1))
+    g[:, 0, 3] = np.linspace(0.5, 0.2, n)  # far from the target throughout
+
+    def track(t_from: np.ndarray) -> PoseTrack:
+        t = np.tile(np.eye(4), (n, 1, 1))
+        t[50:] = t_from
+        return PoseTrack(32, {"g": g.copy(), "t": t}, {"g": np.ones(n, bool), "t": np.ones(n, bool)})
+
+    flipped = np.eye(4)
+    flipped[:3, :3] = np.diag([1.0, -1.0, -1.0])  # upside down about x ...
+    flipped[2, 3] = 0.09  # ... about the body's centre: the origin 9 cm up
+    lifted = np.eye(4)
+    lifted[2, 3] = 0.09
+    tracks = [track(np.eye(4)), track(np.eye(4)), track(flipped), track(lifted)]
+    demos = [steps.make_demo(0, t, "g", "t", {}) for t in tracks]
+    v = TrajectoryFilter().judge(demos, tracks, Prompts("", "", grasp="g", target="t"), {}, meshes)
+    assert v.keep == [True, True, True, False] and "target moves 9.0 cm" in v.reasons[3], v.reasons
+
+
+def test_a_task_may_ask_its_demos_to_end_closer_together():
+    """2 cm from where the others end passes the filter's 3 cm; align's rim leaves 1.5 cm, and its task
+    says so (``demo_tol_m``)."""
+    n = 60
+    ends = [0.0, 0.002, -0.002, 0.02]
+    tracks = []
+    for e in ends:
+        T = np.tile(np.eye(4), (n, 1, 1))
+        T[:, 0, 3] = np.linspace(0.3, e, n)
+        tracks.append(_track(T, np.ones(n, bool)))
+    demos = [steps.make_demo(0, t, "g", "t", {}) for t in tracks]
+    prompts = Prompts("", "", grasp="g", target="t")
+    assert TrajectoryFilter().judge(demos, tracks, prompts, {}, None).keep == [True] * 4
+    v = TrajectoryFilter().judge(demos, tracks, prompts, {"demo_tol_m": 0.015}, None)
+    assert v.keep == [True, True, True, False] and "2.0 cm from the consensus" in v.reasons[3], v.reasons
+
+
 def test_a_stretch_the_tracker_lost_is_not_a_jump_but_a_teleport_is():
     """A demo keeps the frames where both objects are tracked: after 20 lost frames the object is 20 cm
     on, which is 1 cm per frame, not a jump. The same 20 cm between two tracked frames is one."""
