@@ -24,8 +24,6 @@ scenes:
   min_clearance: 0.08
   demo_seed: 0
   eval_seed: 1000
-# the filter: a demo may end at most this far from the other demos' consensus (the rim leaves 1.5 cm)
-demo_tol_m: 0.015
 # resting on the target's rim, handles aligned
 goal: {xyz: [0.0, 0.0, 0.09], rpy: [0.0, 0.0, 0.0]}
 final_action: {type: set_down, via: [0.0, 0.0, 0.16]}
