@@ -142,8 +142,8 @@ class TrajectoryFilter(FilterPlugin):
 
     def final_tol(self, task: dict) -> float:
         """How far from the consensus a demo may end: ``final_tol_m``, or the task's ``demo_tol_m`` where
-        it declares a tighter one (a mug on another's rim: align kept two demos 1.9 and 2.0 cm off the
-        others, and the rollouts that followed them missed the rim's 1.5 cm by 2.1 cm)."""
+        it declares a tighter one. No default task does: align at 1.5 cm (its rim's tolerance) kept two
+        demos fewer and did worse (docs/design-notes.md, align)."""
         own = (task or {}).get("demo_tol_m")
         return self.opts.final_tol_m if own is None else min(self.opts.final_tol_m, float(own))
 
