@@ -31,6 +31,9 @@ class Held:
     tracker that drifts while the fingers and the scene occlude the object neither steers the policy
     nor ends the episode. Seen elsewhere on ``reanchor_after`` observations in a row, the object has
     turned or shifted in the fingers, and the grasp is measured again from the seen pose (0: never).
+    The tracker starts from where the camera last saw the object in the hand, carried along by the hand
+    (``T_ee_seen``), not from the grasp: a mug shifts a centimetre in the fingers while carried, and ICP
+    started from the grasp's stale pose settled on it near the target (align's misses, 2 cm off the rim).
     It has slipped out when the fingers close past it or lose contact with it (what the gripper itself
     senses)."""
 
@@ -43,24 +46,27 @@ class Held:
     unseen: int = 0  # observations the tracker lost
     disagreed: int = 0
     attempts: int = 1  # grasps tried until this one held
+    T_ee_seen: np.ndarray | None = None  # the object in the hand as last seen (None: the grasp's)
 
     def dropped(self, handle: RobotHandle) -> bool:
         return handle.gripper_opening() < 0.3 * self.width or not handle.touching(self.body)
 
     def pose(self, handle: RobotHandle, seen: TruthObserver, tol: float = 0.02) -> np.ndarray:
         """Where the held object is now (world)."""
-        expected = handle.ee_pose() @ self.T_ee_obj
+        T_ee = handle.ee_pose()
+        expected = T_ee @ self.T_ee_obj
+        guess = expected if self.T_ee_seen is None else T_ee @ self.T_ee_seen
         try:
-            T = seen.pose("grasp", guess=expected)
+            T = seen.pose("grasp", guess=guess)
         except TrackLost:  # the hand still has it
             self.unseen += 1
             return expected
         if agrees(expected, T, getattr(seen, "surface", None), tol):
-            self.off = 0
+            self.off, self.T_ee_seen = 0, se3.inv(T_ee) @ T
             return T
         self.off, self.disagreed = self.off + 1, self.disagreed + 1
         if self.reanchor_after and self.off >= self.reanchor_after:
-            self.T_ee_obj = se3.inv(handle.ee_pose()) @ T
+            self.T_ee_obj = self.T_ee_seen = se3.inv(T_ee) @ T
             self.off, self.reanchored = 0, self.reanchored + 1
             return T
         return expected

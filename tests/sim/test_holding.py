@@ -78,3 +78,34 @@ def test_held_object_follows_the_hand_through_a_tracker_glitch_and_a_lost_track_
     assert held.dropped(hand)
     hand.opening, hand.contact = 0.05, False
     assert held.dropped(hand)
+
+
+class Guessed(Seen):
+    """As Seen, and keeps the guess each call was given."""
+
+    def __init__(self, poses):
+        super().__init__(poses)
+        self.guesses = []
+
+    def pose(self, role, guess=None):
+        self.guesses.append(guess)
+        return super().pose(role, guess)
+
+
+def test_the_tracker_starts_from_where_the_camera_last_saw_the_object_in_the_hand_not_from_the_grasp():
+    from plugins.sim.holding import Held
+
+    hand, T_ee_obj = Hand(), se3.trans(z=0.1)
+    held = Held(T_ee_obj, width=0.05, body=0, reanchor_after=3)
+    slid = se3.trans(y=0.012) @ hand.ee_pose() @ T_ee_obj  # it slid 1.2 cm in the fingers: still agrees
+    seen = Guessed([slid, None, None, se3.trans(x=0.03) @ slid, None])
+    assert np.allclose(held.pose(hand, seen), slid)
+    assert np.allclose(seen.guesses[0], hand.ee_pose() @ T_ee_obj)  # nothing seen in the hand yet: the grasp
+    hand.T = se3.trans(0.1, 0.05, 0.02) @ hand.T @ se3.rot("z", 0.4)  # the hand carries it on
+    carried = hand.ee_pose() @ se3.inv(Hand().ee_pose()) @ slid
+    held.pose(hand, seen)
+    assert np.allclose(seen.guesses[1], carried)  # the slide carried along, not the grasp's stale pose
+    held.pose(hand, seen)
+    held.pose(hand, seen)  # a 3 cm jump disagrees: it is not where the object was last seen
+    held.pose(hand, seen)
+    assert np.allclose(seen.guesses[4], carried)
