@@ -42,6 +42,7 @@ from registry.contracts import GraspPlugin, PolicyRunner, RobotHandle
 from registry.options import check
 
 log = logging.getLogger("marionette.eval")
+RELEASE_CLEARANCE = 0.03  # m the open hand keeps above the object it let go, on its way out
 
 
 @dataclass(frozen=True)
@@ -138,20 +139,27 @@ def manipulate(seen: TruthObserver, handle: RobotHandle, policy: PolicyRunner, h
     return steps, Episode(False, "timeout", steps, {"progress": progress})
 
 
-def back_out(handle: RobotHandle, path: list[np.ndarray], collides: Callable[[np.ndarray], bool]) -> np.ndarray | None:
+def back_out(handle: RobotHandle, path: list[np.ndarray], collides: Callable[[np.ndarray], bool],
+             floor: float = -np.inf) -> np.ndarray | None:
     """Joint waypoints taking the opened hand out of the target's way: back along its approach as far as
     the arm stays clear of the target (PREGRASP at most); where that stops short (under a coffee machine's
     top the hand meets it), out the way it came in, at the height it reached (the policy phase's hand path
     backwards, each pose lifted to that height: lower, the open fingers drag the object along), until the
-    rest of the way back along the approach and the move home from there are clear. None: no waypoint."""
+    rest of the way back along the approach and the move home from there are clear. Never below ``floor``
+    (the top of the object just let go, and a margin) where the path was above it: a pose of the path
+    that the arm reaches clear only lower is passed over (the collision check leaves the fingers out, so
+    the hand lowered under the machine's top onto the mug it had just set down and knocked it over).
+    None: no waypoint."""
     q, T_ee = handle.q(), handle.ee_pose()
     qs, q, backed = _along_approach(handle, T_ee, q, PREGRASP, collides)
     if backed >= PREGRASP - 1e-9 and _clear_way(q, handle.home_q, collides):
         return np.array(qs)
     reached = float(handle.fk(q)[2, 3])
     for T in reversed(path):
-        q_next, T_at = _lifted_clear(handle, T, reached, q, collides)
+        q_next, T_at = _lifted_clear(handle, T, reached, q, collides, floor)
         if q_next is None:
+            if T[2, 3] < floor:
+                continue  # not clear above the object let go: a pose further back may be
             break
         qs.append(q_next)
         q = q_next
@@ -167,16 +175,19 @@ def _clear_way(q0: np.ndarray, q1: np.ndarray, collides: Callable[[np.ndarray], 
 
 
 def _lifted_clear(handle: RobotHandle, T: np.ndarray, height: float, q: np.ndarray,
-                  collides: Callable[[np.ndarray], bool], step: float = 0.01):
+                  collides: Callable[[np.ndarray], bool], floor: float = -np.inf, step: float = 0.01):
     """``(q, pose)``: pose ``T`` of the hand's path lifted as near ``height`` as the arm is clear (a step
-    below it first: the height was the last clear one where the hand rose, over other ground), else at its
-    own height unchecked, where the hand has already been; ``(None, None)`` when unreachable."""
-    for z in np.arange(height - step, T[2, 3], -step):
+    below it first: the height was the last clear one where the hand rose, over other ground), not below
+    ``floor``; else at its own height unchecked, where the hand has already been, if that is not below
+    ``floor``; ``(None, None)`` when unreachable or only below ``floor``."""
+    for z in np.arange(height - step, max(T[2, 3], floor) - 1e-9, -step):
         T_at = np.array(T, dtype=float, copy=True)
         T_at[2, 3] = z
         q_at = handle.ik(T_at, q, local=True)
         if q_at is not None and not collides(q_at):
             return q_at, T_at
+    if T[2, 3] < floor:
+        return None, None
     q_at = handle.ik(T, q, local=True)
     return (q_at, np.asarray(T, float)) if q_at is not None else (None, None)
 
@@ -197,7 +208,8 @@ def _along_approach(handle: RobotHandle, T_ee: np.ndarray, q: np.ndarray, distan
 
 def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T_ee_obj: np.ndarray,
             rec: Recorder, lim: Limits, path: list[np.ndarray] = (),
-            collides: Callable[[np.ndarray], bool] = lambda q: False) -> None:
+            collides: Callable[[np.ndarray], bool] = lambda q: False, floor: float = -np.inf) -> None:
+    """Release (or return the object), back out (``back_out``, not below ``floor``), go home, settle."""
     rec.phase = "retract"
     for _ in range(int(task["dwell"] / world.model.opt.timestep)):  # let the water run out
         rec.step()
@@ -206,7 +218,7 @@ def retract(world, handle: RobotHandle, task: dict, T_world_start: np.ndarray, T
         motion.move_ee_linear(rec.step, handle, handle.ee_pose(), T_up, duration=1.0)
         motion.move_ee_linear(rec.step, handle, T_up, T_world_start @ se3.inv(T_ee_obj), duration=2.0)
     motion.actuate_gripper(rec.step, handle, close=False, duration=0.5)
-    out = back_out(handle, list(path) if task["release"] == "open" else [], collides)
+    out = back_out(handle, list(path) if task["release"] == "open" else [], collides, floor)
     if out is not None:
         motion.follow(rec.step, handle, out, duration=max(0.8, 0.4 * len(out)), settle_timeout=0.2)
     motion.move_to(rec.step, handle, handle.home_q, duration=1.0, settle_timeout=0.3)
@@ -242,8 +254,10 @@ def run_episode(world, handle: RobotHandle, policy: PolicyRunner, grasp: GraspPl
         return finished(Episode(False, "track_lost", 0, {}), seen, world, task)
     seen_target = [(meshes[prompts.target], seen.pose("target"))]  # what the arm keeps clear of
     ignore = [world.body_id("grasp"), world.body_id("target")]
+    let_go = handle.ee_pose() @ held.T_ee_now()  # where the hand last had the object (the camera's, agreeing)
+    top = float(se3.apply(let_go, np.asarray(meshes[prompts.grasp].vertices, float))[:, 2].max())
     retract(world, handle, task, T_world_start_seen, held.T_ee_obj, rec, lim, path,
-            lambda q: handle.arm_collides(q, ignore, seen_target))
+            lambda q: handle.arm_collides(q, ignore, seen_target), top + RELEASE_CLEARANCE)
     ok, err = success(task, world)
     cause = "" if ok else "target_knocked" if knocked_over(err) else "predicate_missed"
     return finished(Episode(ok, cause, steps, {**err, **held.stats()}), seen, world, task)

@@ -71,6 +71,10 @@ class Held:
             return T
         return expected
 
+    def T_ee_now(self) -> np.ndarray:
+        """The object in the hand as last seen there, else as measured at the grasp."""
+        return self.T_ee_obj if self.T_ee_seen is None else self.T_ee_seen
+
     def stats(self) -> dict[str, float]:
         return {"reanchored": float(self.reanchored), "unseen_steps": float(self.unseen),
                 "disagreed_steps": float(self.disagreed), "grasp_attempts": float(self.attempts)}
