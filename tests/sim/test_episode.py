@@ -410,3 +410,38 @@ def test_a_plan_no_grasp_can_carry_is_sampled_again(place, grasp):
     assert (ep.cause, ep.steps) == ("ik_unreachable", 0)
     ep = run(task, meshes, prompts, FarFirstPlan(task, far_calls=steps), grasp, max_steps=steps, resample=1)
     assert ep.success, ep.cause
+
+
+def test_the_open_hand_backs_out_above_the_object_it_let_go_not_lowered_onto_it():
+    """Under a machine's top (the arm meets it above z 0.20, and at the front above 0.13) the hand backs
+    out up its approach as far as it can, then out along its way in: a pose of that way clear only at
+    0.13 is passed over rather than taken below the mug it just set down (its top 0.12, +3 cm)."""
+    from plugins.sim.episode import back_out
+
+    down = se3.rot("x", np.pi)[:3, :3]  # the hand's approach (its z) pointing down
+
+    class Hand(ToyHandle):
+        def __init__(self, T):
+            super().__init__(reach=2.0)
+            self._q = self.ik(T)
+
+        def q(self):
+            return self._q
+
+        def ee_pose(self):
+            return self.fk(self._q)
+
+    def collides(q):
+        x, z = q[0], q[2]
+        return (x > 0.55 and z > 0.20) or (0.50 <= x <= 0.55 and z > 0.13)
+
+    way_in = [se3.make(down, p) for p in ([0.40, 0.0, 0.30], [0.45, 0.0, 0.20], [0.52, 0.0, 0.12],
+                                           [0.58, 0.0, 0.12], [0.62, 0.0, 0.12])]
+    hand = Hand(way_in[-1])
+    floor = 0.12 + 0.03
+    out = back_out(hand, way_in[:-1], collides, floor)
+    beside = [q for q in out if q[0] < 0.60]  # off the line straight up from the mug
+    assert beside and all(q[2] >= floor - 1e-9 for q in beside)
+    assert not any(collides(q) for q in out)
+    lowered = back_out(hand, way_in[:-1], collides)  # no floor: the pose at the front is taken at 0.13
+    assert any(q[0] < 0.60 and q[2] < floor for q in lowered)
