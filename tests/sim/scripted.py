@@ -55,10 +55,13 @@ class KeyframePolicy(PolicyRunner):
     (lift, to the final action's via point at the goal's orientation, straight to the goal), densified
     to ``step`` m. Each prediction: the path from the keyframe nearest the observation on, progress
     rising to 1 at the goal. ``noise`` (m): Gaussian noise on the predicted positions, drawn from a
-    generator seeded only by ``reset`` (so an episode's predictions depend on its seed alone)."""
+    generator seeded only by ``reset`` (so an episode's predictions depend on its seed alone).
+    ``above_goal`` (m): the path ends that high above the goal (the object is let go there and drops)."""
 
-    def __init__(self, task: dict, step: float = 0.03, lift: float = 0.10, noise: float = 0.0):
+    def __init__(self, task: dict, step: float = 0.03, lift: float = 0.10, noise: float = 0.0,
+                 above_goal: float = 0.0):
         self.task, self.step, self.lift, self.noise = task, float(step), float(lift), float(noise)
+        self.above_goal = float(above_goal)
         self.seeds: list[int] = []
         self.reset(0)
         self.seeds.clear()
@@ -70,7 +73,7 @@ class KeyframePolicy(PolicyRunner):
         self.calls = 0
 
     def _build(self, rel0: np.ndarray) -> np.ndarray:
-        G, via = goal_pose(self.task), via_pose(self.task)
+        G, via = se3.trans(z=self.above_goal) @ goal_pose(self.task), via_pose(self.task)
         up = rel0.copy()
         up[2, 3] = max(rel0[2, 3], via[2, 3]) + self.lift
         above = via.copy()

@@ -122,11 +122,15 @@ def test_noise_follows_the_reset_seed_alone():
 
 def camera_episode(place, grasp, segmenter=None, tracker=None):
     """One place episode on the gantry with the oracle policy, seen through the camera (default: the
-    colour segmenter and the ICP tracker)."""
+    colour segmenter and the ICP tracker). The oracle's path is in the true target frame and ends 1 cm
+    above the goal: the tracker holds the mug's height in the fingers to 0.7-0.8 cm, and a path to the
+    exact goal pressed the mug that far into the machine's base, where it slid 3 cm in the fingers (a
+    learned policy's goal comes from tracked demos, not from the truth)."""
     from plugins.tracker.icp import IcpTracker
 
     task, meshes, prompts = place
-    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task), grasp, meshes, prompts,
+    res = evaluator(observe="camera").evaluate(task, gantry(), KeyframePolicy(task, above_goal=0.01), grasp,
+                                               meshes, prompts,
                                                episodes=1, seed=0, record_video=False,
                                                segmenter=segmenter or ColorSegmenter(),
                                                tracker=tracker or IcpTracker())
