@@ -124,8 +124,9 @@ def camera_episode(place, grasp, segmenter=None, tracker=None):
     """One place episode on the gantry with the oracle policy, seen through the camera (default: the
     colour segmenter and the ICP tracker). The oracle's path is in the true target frame and ends 1 cm
     above the goal: the tracker holds the mug's height in the fingers to 0.7-0.8 cm, and a path to the
-    exact goal pressed the mug that far into the machine's base, where it slid 3 cm in the fingers (a
-    learned policy's goal comes from tracked demos, not from the truth)."""
+    exact goal pressed the mug that far into the machine's base, where it slid 3 cm in the fingers and
+    the re-anchoring (3 views) came too late. A learned policy can press the same way: that bias is the
+    rollout's, under the fingers, and not in the demos (docs/design-notes.md)."""
     from plugins.tracker.icp import IcpTracker
 
     task, meshes, prompts = place
