@@ -16,11 +16,11 @@ defaults:
   - grasp: antipodal
   - evaluator: sim
   - oracle: none                # an ablation preset: one real stage swapped for its oracle (conf/oracle)
-  - runner: local               # where the nodes run: threads here (local) or a Dask cluster's processes (dask)
+  - runner: local               # where the nodes run: threads here (local), processes here (processes), a Dask cluster's (dask)
   - _self_
 
 state_dir: ${oc.env:MARIONETTE_HOME,.marionette}   # cache and artifacts; a fresh directory is a cold start
-workers: 2                     # nodes run at once: threads (runner=local), local Dask worker processes (runner=dask)
+workers: 2                     # nodes run at once: threads (runner=local), processes (runner=processes), local Dask workers (runner=dask)
 check_truth: false             # true: any plugin but the sim stand-ins that reads a truth field fails the run
 interpolation_factor: 2        # 16 -> 32 fps
 calibrate:

@@ -58,7 +58,16 @@ def reached(phase: str, node: str, key: str = "") -> None:
         _die()
 
 
+RUN_PID = "MARIONETTE_RUN_PID"  # the run's own process (``flows.train.run``), also in its worker processes
+
+
 def _die() -> None:
+    """SIGKILL the run: its process, and this one where this is a worker process of it (killing a worker
+    alone would leave the run to fail the node, not die)."""
+    run = int(os.environ.get(RUN_PID) or os.getpid())
+    if run != os.getpid():
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(run, signal.SIGKILL)
     os.kill(os.getpid(), signal.SIGKILL)
 
 

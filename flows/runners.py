@@ -1,6 +1,8 @@
 """Where the DAG's nodes run (the ``runner`` config group).
 
 ``runner=local`` (default): threads of this process, ``workers`` at once (Prefect's ThreadPoolTaskRunner).
+``runner=processes``: ``workers`` spawned processes of this machine (Prefect's ProcessPoolTaskRunner), one
+node at a time each: no GIL shared between nodes, nothing to install or start but the processes.
 ``runner=dask``: the worker processes of a Dask cluster (prefect-dask's DaskTaskRunner), one node at a
 time each: a local cluster of ``runner.n_workers`` processes that the run starts and stops, or an existing
 cluster at ``runner.address`` (its workers must see this run's state directory and Python environment).
@@ -95,10 +97,27 @@ class Dask:
                               f"({e.strerror or type(e).__name__})") from None
 
 
-RUNNERS = {"local": Local, "dask": Dask}
+@dataclass(frozen=True)
+class Processes:
+    """No options of its own: as many processes as the top-level ``workers``."""
+
+    def task_runner(self, workers: int):
+        return process_pool(workers)
+
+    def ship(self, job: Callable) -> Callable:
+        return InPoolWorker(job, worker_env())
+
+    def session(self) -> contextlib.AbstractContextManager:
+        return shared_api()
+
+    def preflight(self) -> None:
+        pass
 
 
-def options(cfg) -> Local | Dask:
+RUNNERS = {"local": Local, "processes": Processes, "dask": Dask}
+
+
+def options(cfg) -> Local | Processes | Dask:
     """The ``runner`` section parsed: one ConfigError line naming the bad key."""
     section = dict(plain(cfg.get("runner")) or {"name": "local"})
     name = section.pop("name", None)
@@ -136,6 +155,78 @@ class ForWorkers:
 
         quiet_libraries()  # the library chatter the run keeps out of the console, in the worker too
         return cloudpickle.loads(self.payload)()
+
+
+class InPoolWorker(ForWorkers):
+    """A job for a process of ``process_pool``: after it, the episode processes it may have started
+    (the evaluator's loky pool, which idles 300 s before it exits) are stopped. The pool's worker joins
+    its children when it exits, so otherwise the run waited minutes at its end for the pool's shutdown."""
+
+    def __call__(self) -> Any:
+        try:
+            return super().__call__()
+        finally:
+            stop_loky()
+
+
+def stop_loky() -> None:
+    """Stop joblib's reusable loky executor of this process, if one was started (the next ``Parallel``
+    starts another)."""
+    import sys
+
+    module = sys.modules.get("joblib.externals.loky.reusable_executor")
+    executor = getattr(module, "_executor", None)
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
+
+
+def process_pool(workers: int):
+    """Prefect's ProcessPoolTaskRunner with ``workers`` spawned processes, each of which exits when this
+    process dies (a run killed with SIGKILL would otherwise leave them computing their node, then idling).
+
+    Prefect waits for a task's upstream futures in a thread of a pool as small as the process pool, one
+    thread blocked per waiting task: with two, the nodes waiting on others held both threads while
+    nodes that were ready queued behind them. Here that pool is as wide as a DAG's node runs."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from prefect.task_runners import ProcessPoolTaskRunner
+
+    class WideResolver(ProcessPoolTaskRunner):
+        def __enter__(self):
+            super().__enter__()
+            self._resolver_executor.shutdown(wait=False)
+            self._resolver_executor = ThreadPoolExecutor(max_workers=RESOLVER_THREADS,
+                                                         thread_name_prefix="marionette-resolve")
+            return self
+
+    return WideResolver(max_workers=workers, initializer=exit_with_parent, initargs=(os.getpid(),))
+
+
+RESOLVER_THREADS = 512  # more than a DAG's node runs (98 on the default config): none waits for a thread
+
+
+def exit_with_parent(parent: int, every_s: float = 0.5) -> None:
+    """A pool worker's initializer: a thread that ends this process (and its children) once ``parent``
+    is gone (this process re-parented)."""
+    import threading
+
+    def watch():
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        _kill_children()
+        os._exit(1)
+
+    threading.Thread(target=watch, name="marionette-exit-with-parent", daemon=True).start()
+
+
+def _kill_children() -> None:
+    import psutil
+
+    for child in psutil.Process().children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            child.kill()
 
 
 @contextlib.contextmanager

@@ -153,6 +153,9 @@ def run(cfg: DictConfig, dag: list[Node] = DAG, clock: Callable[[str], None] | N
     if "prefect" not in sys.modules:  # Prefect reads its home once, when imported: ``state_dir=`` moves it too
         os.environ.setdefault("MARIONETTE_HOME", str(Path(str(cfg.state_dir)).absolute()))
     configure()
+    from flows.faults import RUN_PID
+
+    os.environ[RUN_PID] = str(os.getpid())  # a fault in a worker process kills the run, not the worker alone
     from flows import checks, runners
     from flows.cache import NodeLog
     from flows.store import ArtifactStore

@@ -28,6 +28,12 @@ SCRIPT = textwrap.dedent('''
     from flows.jobs import Settings
 
     def make(config, scene):
+        if config.get("loky"):  # as the evaluator runs its episodes: a loky pool in the node's process
+            from joblib import Parallel, delayed
+            Parallel(n_jobs=2, backend="loky")(delayed(abs)(-i) for i in range(4))
+        if config.get("sleep") and scene:  # scene 0 at once, the others busy
+            import time
+            time.sleep(config["sleep"])
         return {"scene": scene, "value": scene * config["scale"], "gl": os.environ.get("MUJOCO_GL")}
 
     def gather(config, made):
@@ -42,8 +48,11 @@ SCRIPT = textwrap.dedent('''
 
     if __name__ == "__main__":  # not again in the worker processes, which import this file
         from flows.env import configure
+        from flows.faults import RUN_PID
         configure()
-        cfg = OmegaConf.create({"toy": {"scale": 10}, "runner": json.loads(sys.argv[2])})
+        os.environ[RUN_PID] = str(os.getpid())
+        toy = {"scale": 10, **(json.loads(sys.argv[3]) if len(sys.argv) > 3 else {})}
+        cfg = OmegaConf.create({"toy": toy, "runner": json.loads(sys.argv[2])})
         runner = runners.options(cfg)
         log = NodeLog()
         store = ArtifactStore(Path(sys.argv[1]) / "artifacts")
@@ -58,18 +67,25 @@ SCRIPT = textwrap.dedent('''
 ''')
 
 
-def _run(tmp_path, name, runner):
-    state = tmp_path / name
+def _env(state):
     # the script imports Prefect before ``configure``: the settings it would set, set here (a busy
     # machine takes over Prefect's default 20 s to start its server)
-    env = {**os.environ, "MARIONETTE_HOME": str(state), "PREFECT_HOME": str(state / "p"),
-           "PREFECT_LOCAL_STORAGE_PATH": str(state / "p" / "results"), "MUJOCO_GL": "egl",
-           "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "180", "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
     (state / "p").mkdir(parents=True, exist_ok=True)
+    return {**os.environ, "MARIONETTE_HOME": str(state), "PREFECT_HOME": str(state / "p"),
+            "PREFECT_LOCAL_STORAGE_PATH": str(state / "p" / "results"), "MUJOCO_GL": "egl",
+            "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "180", "PREFECT_SERVER_ANALYTICS_ENABLED": "false"}
+
+
+def _command(tmp_path, state, runner, toy=None):
     script = tmp_path / "toy_runner.py"  # a file: calls are keyed by their source
     script.write_text(SCRIPT)
-    out = subprocess.run([sys.executable, str(script), str(state), json.dumps(runner)], capture_output=True,
-                         text=True, env=env, timeout=600, cwd=tmp_path)
+    return [sys.executable, str(script), str(state), json.dumps(runner), json.dumps(toy or {})]
+
+
+def _run(tmp_path, name, runner, toy=None):
+    state = tmp_path / name
+    out = subprocess.run(_command(tmp_path, state, runner, toy), capture_output=True, text=True, env=_env(state),
+                         timeout=600, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -85,6 +101,64 @@ def test_dask_runner_gives_the_local_runners_artifacts_from_worker_processes(tmp
     assert dask["hits"] == 0
     again = _run(tmp_path, "dask", {"name": "dask", "n_workers": 2})  # the cache answers in the workers too
     assert again["hits"] == 5 and again["made"] == dask["made"]
+
+
+def test_process_runner_gives_the_local_runners_artifacts_from_worker_processes(tmp_path):
+    local = _run(tmp_path, "local", {"name": "local"})
+    procs = _run(tmp_path, "procs", {"name": "processes"})
+    assert procs["made"] == local["made"] and procs["total"] == local["total"] == 60
+    assert procs["keys"] == local["keys"]
+    assert procs["parent"] not in procs["pids"] and len(procs["pids"]) == 2
+    assert {m["gl"] for m in procs["made"]} == {"egl"} and procs["hits"] == 0
+    again = _run(tmp_path, "procs", {"name": "processes"})
+    assert again["hits"] == 5 and again["made"] == procs["made"]
+
+
+def test_process_runner_ends_when_its_nodes_ran_loky_pools(tmp_path):
+    """The evaluator runs its episodes in a loky pool, whose processes idle 300 s before they exit; a pool
+    worker joins its children as it exits, and the run's end waits for the pool workers: the run must not
+    wait for those 300 s."""
+    import time
+
+    t0 = time.perf_counter()
+    out = _run(tmp_path, "loky", {"name": "processes"}, {"loky": True})
+    assert out["total"] == 60 and len(out["pids"]) == 2
+    assert time.perf_counter() - t0 < 120
+
+
+def _workers_of(state) -> list:
+    """The live pool worker processes (and their loky children) of the run in ``state``."""
+    import psutil
+
+    found = []
+    for p in psutil.process_iter():
+        try:
+            if (p.status() != psutil.STATUS_ZOMBIE and p.environ().get("MARIONETTE_HOME") == str(state)
+                    and "uvicorn" not in " ".join(p.cmdline())):
+                found.append(p)  # not Prefect's server, which outlives a killed run and the next one reuses
+        except psutil.Error:
+            pass
+    return found
+
+
+def test_a_fault_in_a_process_runners_worker_kills_the_run_and_every_worker(tmp_path):
+    """The fault harness's SIGKILL, reached in a worker process, kills the run's own process; the other
+    worker, busy with a node, exits too rather than finishing it and idling."""
+    import time
+
+    state = tmp_path / "killed"
+    env = {**_env(state), "MARIONETTE_FAULT": "stored:made:"}  # scene 0's, the other worker in scene 1's
+    with open(tmp_path / "stderr", "w") as err:  # not a pipe: a worker left behind would hold it open
+        proc = subprocess.run(_command(tmp_path, state, {"name": "processes"}, {"sleep": 300}), env=env,
+                              stdout=subprocess.DEVNULL, stderr=err, timeout=300, cwd=tmp_path)
+    assert proc.returncode == -9, (tmp_path / "stderr").read_text()[-3000:]
+    deadline = time.monotonic() + 30
+    while (left := _workers_of(state)) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    names = [" ".join(p.cmdline())[:100] for p in left]
+    for p in left:
+        p.kill()
+    assert not left, names
 
 
 def test_a_job_run_elsewhere_sets_the_environment_up_before_it_is_unpickled(tmp_path):
@@ -126,7 +200,7 @@ def _cfg(runner: str, *overrides: str):
     ("dask", ["runner.n_workers=two"], "runner.n_workers: expected an integer, got 'two'"),
     ("dask", ["runner.threads=2"], "runner.threads: not an option; did you mean"),
     ("local", ["runner.n_workers=2"], "runner.n_workers: not an option (options: none)"),
-    ("local", ["runner.name=dsak"], "runner: unknown runner 'dsak'; available: local, dask; did you mean 'dask'?"),
+    ("local", ["runner.name=dsak"], "runner: unknown runner 'dsak'; available: local, processes, dask; did you mean 'dask'?"),
 ])
 def test_bad_runner_option_is_one_line_naming_it(runner, overrides, expect):
     with pytest.raises(ConfigError) as e:
@@ -137,6 +211,7 @@ def test_bad_runner_option_is_one_line_naming_it(runner, overrides, expect):
 def test_runner_defaults_and_a_cluster_that_does_not_answer():
     assert runners.options(_cfg("local")) == runners.Local()
     assert runners.options(_cfg("dask")) == runners.Dask(n_workers=2)
+    assert runners.options(_cfg("processes")) == runners.Processes()
     assert runners.options(_cfg("dask", "workers=3")).n_workers == 3  # the top-level workers, unless set
     import socket
 
@@ -149,7 +224,7 @@ def test_runner_defaults_and_a_cluster_that_does_not_answer():
 
 
 @pytest.mark.parametrize("args, expect", [
-    (["runner=dsk"], "unknown runner 'dsk'; available: dask, local; did you mean 'dask'?"),
+    (["runner=dsk"], "unknown runner 'dsk'; available: dask, local, processes; did you mean 'dask'?"),
     (["runner=dask", "runner.adress=tcp://h:1"],
      "runner.adress: not an option of runner 'dask'; did you mean 'address'?"),
     (["runner.n_workers=2"], "runner.n_workers: not an option of runner 'local'"),
