@@ -103,9 +103,14 @@ def memory_floor(checkpoint: Path) -> str:
     reads the trunk's weights once."""
     from plugins.policy import checkpoint as ck
 
+    from plugins.policy.net import POSE_DIM
+    from plugins.policy.unet1d import for_inference
+
     loaded = ck.load(str(checkpoint))
-    steps = loaded.opts.num_inference_steps
-    mb, gbps = trunk_bytes(loaded.net.unet) / 1e6, streaming_gbps()
+    steps, unet = loaded.opts.num_inference_steps, loaded.net.unet
+    cond_dim = unet.blocks[0].cond_encoder[1].in_features - unet.step_encoder[-1].out_features
+    fast = for_inference(unet, loaded.opts.horizon, POSE_DIM, cond_dim)  # what the runner runs
+    mb, gbps = trunk_bytes(fast) / 1e6, streaming_gbps()
     return (f"the U-Net reads {mb:.1f} MB of weights a denoising step: at the {gbps:.1f} GB/s one core streams "
             f"from memory here, {steps} steps take at least {steps * mb / gbps:.1f} ms")
 
@@ -113,8 +118,9 @@ def memory_floor(checkpoint: Path) -> str:
 def trunk_bytes(unet) -> int:
     """Bytes of weights one denoising step reads: the U-Net but its step and FiLM encoders (those run once
     a prediction, batched over the DDIM steps)."""
-    once = {id(p) for m in [unet.step_encoder, *(b.cond_encoder for b in unet.blocks)] for p in m.parameters()}
-    return sum(p.numel() * p.element_size() for p in unet.parameters() if id(p) not in once)
+    once = [unet.step_encoder, *(b.cond_encoder for b in unet.blocks)]
+    skip = {id(t) for m in once for t in [*m.parameters(), *m.buffers()]}
+    return sum(t.numel() * t.element_size() for t in [*unet.parameters(), *unet.buffers()] if id(t) not in skip)
 
 
 def streaming_gbps(total_bytes: float = 256e6, calls: int = 3) -> float:

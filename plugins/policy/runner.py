@@ -2,7 +2,8 @@
 
 One call (encoder, every step's FiLM parameters, the ten DDIM steps, the progress head) is traced once
 into a frozen TorchScript graph (``Sampler``): at batch 1 the network is small enough that Python's and
-the dispatcher's per-layer overhead was most of a call's time. The DDIM update is diffusers' (eta 0),
+the dispatcher's per-layer overhead was most of a call's time. The trace runs the U-Net's inference form
+(``unet1d.for_inference``: the short layers as one dense product each), which has fewer operations. The DDIM update is diffusers' (eta 0),
 reduced to three weights per step computed from its scheduler (``ddim_coefficients``)."""
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from plugins.policy import checkpoint
 from plugins.policy.dataset import align_hemisphere
 from plugins.policy.net import POSE_DIM, SpotNet, inference_scheduler
 from plugins.policy.normalizer import PoseNormalizer
+from plugins.policy.unet1d import for_inference
 from registry.contracts import PolicyRunner
 from registry.se3 import from_pose7, to_pose7
 
@@ -24,9 +26,10 @@ class Sampler(nn.Module):
     """Normalised observation (1 x n_obs x 7) and initial noise (1 x H x 7) -> denoised actions, progress
     logit: the whole of one prediction, the scheduler's timesteps fixed."""
 
-    def __init__(self, net: SpotNet, scheduler, timesteps: list[int]):
+    def __init__(self, net: SpotNet, scheduler, timesteps: list[int], unet: nn.Module | None = None):
         super().__init__()
         self.net, self.scheduler, self.timesteps = net, scheduler, timesteps
+        self.unet = net.unet if unet is None else unet  # the denoiser: the net's, or its inference form
         self.register_buffer("t", torch.as_tensor(timesteps))
         self.register_buffer("coef", ddim_coefficients(scheduler, timesteps))
         self.clip = float(scheduler.config.clip_sample_range) if scheduler.config.clip_sample else None
@@ -34,24 +37,29 @@ class Sampler(nn.Module):
     def forward(self, obs_n: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         feat = self.net.encode(obs_n)
         # FiLM parameters of all DDIM steps in one batched pass, then one trunk pass per step
-        films = self.net.unet.condition(self.t, feat.expand(len(self.timesteps), -1))
+        films = self.unet.condition(self.t, feat.expand(len(self.timesteps), -1))
         x = noise
         for i in range(len(self.timesteps)):
-            out = self.net.unet.denoise(x, [f[i:i + 1] for f in films])
+            out = self.unet.denoise(x, [f[i:i + 1] for f in films])
             x0 = out if self.clip is None else out.clamp(-self.clip, self.clip)
             x = self.coef[i, 0] * x0 + self.coef[i, 1] * out + self.coef[i, 2] * x
         return x, self.net.progress_logit(feat)
 
     def compiled(self, n_obs_steps: int, horizon: int) -> torch.jit.ScriptModule:
-        """Traced at this horizon and frozen (the weights folded in as constants)."""
+        """At this horizon and batch 1, with the U-Net's inference form (``unet1d.for_inference``), traced
+        and frozen (the weights folded in as constants)."""
         for p in self.parameters():
             p.requires_grad_(False)
+        unet = self.net.unet
+        cond_dim = unet.blocks[0].cond_encoder[1].in_features - unet.step_encoder[-1].out_features
+        fast = Sampler(self.net, self.scheduler, self.timesteps,
+                       for_inference(unet, horizon, POSE_DIM, cond_dim)).to(self.t.device)
         example = (torch.zeros(1, n_obs_steps, POSE_DIM, device=self.t.device),
                    torch.zeros(1, horizon, POSE_DIM, device=self.t.device))
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", torch.jit.TracerWarning)  # shapes and timesteps are fixed here
-            self.eval()(*example)  # fills the layers' matrix caches: the trace takes them as constants
-            return torch.jit.freeze(torch.jit.trace(self, example, check_trace=False))
+            fast.eval()(*example)  # fills the layers' matrix caches: the trace takes them as constants
+            return torch.jit.freeze(torch.jit.trace(fast, example, check_trace=False))
 
 
 def ddim_coefficients(scheduler, timesteps: list[int]) -> torch.Tensor:

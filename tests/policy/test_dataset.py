@@ -10,7 +10,7 @@ from plugins.policy.normalizer import PoseNormalizer
 from plugins.policy.net import inference_scheduler
 from plugins.policy.options import SpotOptions
 from plugins.policy.runner import ddim_coefficients
-from plugins.policy.unet1d import ConditionalUnet1D, Downsample1d, ShortConv1d, Upsample1d
+from plugins.policy.unet1d import ConditionalUnet1D, DenseLayer, Downsample1d, ShortConv1d, Upsample1d, for_inference
 from registry.artifacts import Demo
 from registry.se3 import make, to_pose7
 from tests.policy.synth import GOAL, make_demos
@@ -199,3 +199,21 @@ def test_ema_warmup():
         net.weight.fill_(3.0)
     ema.update(net)  # decay 0 at the first update: a copy
     torch.testing.assert_close(ema.model.weight, net.weight)
+
+
+def test_the_inference_form_denoises_as_the_net():
+    """At batch 1 and its horizon, the U-Net with its short layers as dense products (and kernel-1 ones
+    as pointwise products) gives the net's output to rounding, built for that horizon or not."""
+    torch.manual_seed(0)
+    for blocks in (1, 2):
+        for H in (1, 3, 4, 5, 8):
+            for built_for in (H, None):
+                net = ConditionalUnet1D(7, 16, diffusion_step_embed_dim=32, down_dims=(32, 64, 96), kernel_size=5,
+                                        blocks_per_level=blocks, horizon=built_for).eval()
+                fast = for_inference(net, H, 7, 16)
+                assert any(isinstance(m, DenseLayer) for m in fast.modules())
+                x, g = torch.randn(1, H, 7), torch.randn(1, 16)
+                with torch.no_grad():
+                    films = net.condition(torch.tensor([37]), g)
+                    torch.testing.assert_close(fast.denoise(x, films), net.denoise(x, films), rtol=1e-5, atol=1e-5)
+    assert net.final[1].weight.requires_grad  # the net itself is left as it was
