@@ -104,7 +104,7 @@ def memory_floor(checkpoint: Path) -> str:
     from plugins.policy import checkpoint as ck
 
     from plugins.policy.net import POSE_DIM
-    from plugins.policy.unet1d import for_inference
+    from plugins.policy.inference_form import for_inference
 
     loaded = ck.load(str(checkpoint))
     steps, unet = loaded.opts.num_inference_steps, loaded.net.unet

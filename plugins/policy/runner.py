@@ -3,7 +3,7 @@
 One call (encoder, every step's FiLM parameters, the ten DDIM steps, the progress head) is traced once
 into a frozen TorchScript graph (``Sampler``): at batch 1 the network is small enough that Python's and
 the dispatcher's per-layer overhead was most of a call's time. The trace runs the U-Net's inference form
-(``unet1d.for_inference``: the short layers as one dense product each), which has fewer operations. The DDIM update is diffusers' (eta 0),
+(``inference_form.for_inference``: the short layers as one dense product each), which has fewer operations. The DDIM update is diffusers' (eta 0),
 reduced to three weights per step computed from its scheduler (``ddim_coefficients``)."""
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from plugins.policy import checkpoint
 from plugins.policy.dataset import align_hemisphere
 from plugins.policy.net import POSE_DIM, SpotNet, inference_scheduler
 from plugins.policy.normalizer import PoseNormalizer
-from plugins.policy.unet1d import for_inference
+from plugins.policy.inference_form import for_inference
 from registry.contracts import PolicyRunner
 from registry.se3 import from_pose7, to_pose7
 
@@ -46,7 +46,7 @@ class Sampler(nn.Module):
         return x, self.net.progress_logit(feat)
 
     def compiled(self, n_obs_steps: int, horizon: int) -> torch.jit.ScriptModule:
-        """At this horizon and batch 1, with the U-Net's inference form (``unet1d.for_inference``), traced
+        """At this horizon and batch 1, with the U-Net's inference form (``inference_form.for_inference``), traced
         and frozen (the weights folded in as constants)."""
         for p in self.parameters():
             p.requires_grad_(False)

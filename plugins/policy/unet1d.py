@@ -225,21 +225,30 @@ class ConditionalUnet1D(nn.Module):
         (so they are drawn as for the whole kernel). At H = 4 the deeper levels run at lengths 2 and 1,
         and the dropped taps are 57% of the weights: they never touch an output, but the optimiser and
         the EMA would update them every step and the checkpoint would keep them."""
-        convs = [m for m in self.modules() if isinstance(m, ShortConv1d)]
-        seen: dict[ShortConv1d, set[int]] = {}
-        hooks = [m.register_forward_pre_hook(lambda m, args: seen.setdefault(m, set()).add(int(args[0].shape[-1])))
-                 for m in convs]
+        seen = self.layer_inputs((ShortConv1d,), horizon, input_dim, global_cond_dim)
+        for m, inputs in seen.items():
+            spans = [m.taps(length) for _, length in inputs]
+            lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
+            if (lo, hi) != (0, m.kernel_size[0]):
+                m.keep_taps(lo, hi)
+
+    def layer_inputs(self, types: tuple[type, ...], horizon: int, input_dim: int,
+                     global_cond_dim: int) -> dict[nn.Module, list[tuple[int, int]]]:
+        """The (channels, length) of every input each layer of ``types`` gets in one batch-1 pass at
+        ``horizon``, in call order (a forward pre-hook notes them; the pass is run on zeros)."""
+        seen: dict[nn.Module, list[tuple[int, int]]] = {}
+
+        def note(m, args):  # returns None: the call goes on unchanged
+            seen.setdefault(m, []).append((int(args[0].shape[1]), int(args[0].shape[-1])))
+
+        hooks = [m.register_forward_pre_hook(note) for m in self.modules() if isinstance(m, types)]
         try:
             with torch.no_grad():
                 self(torch.zeros(1, horizon, input_dim), 0, torch.zeros(1, global_cond_dim))
         finally:
             for h in hooks:
                 h.remove()
-        for m, lengths in seen.items():
-            spans = [m.taps(n) for n in lengths]
-            lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
-            if (lo, hi) != (0, m.kernel_size[0]):
-                m.keep_taps(lo, hi)
+        return seen
 
     def condition(self, timestep, global_cond: torch.Tensor) -> list[torch.Tensor]:
         """The FiLM parameters of every block for diffusion step(s) ``timestep`` and condition B x G.
@@ -278,79 +287,3 @@ class ConditionalUnet1D(nn.Module):
     def forward(self, sample: torch.Tensor, timestep, global_cond: torch.Tensor) -> torch.Tensor:
         """``sample`` B x H x C, ``timestep`` int or B, ``global_cond`` B x G -> B x H x C."""
         return self.denoise(sample, self.condition(timestep, global_cond))
-
-
-# -- inference at one horizon, batch 1 --------------------------------------------------------------------
-class DenseLayer(nn.Module):
-    """A linear layer of the U-Net at one input length as one product: the input flattened channel-major
-    (``C_in * L``) times the dense matrix of everything the layer does at that length, found by running the
-    layer (its bias zeroed) on the one-hot inputs, so each entry is one of its weights or zero, exactly.
-
-    At lengths 1 and 2 it holds about the weights its taps do (a downsampling or upsampling layer fewer);
-    it replaces the padding, window, permutation and reshaping steps of the window form by nothing."""
-
-    def __init__(self, layer: nn.Module, c_in: int, length: int):
-        super().__init__()
-        import copy
-
-        with torch.no_grad():
-            bias = layer(torch.zeros(1, c_in, length))  # the bias at every output position
-            linear = copy.deepcopy(layer)
-            linear.bias.zero_()
-            probe = torch.eye(c_in * length).reshape(-1, c_in, length)
-            matrix = linear(probe).reshape(c_in * length, -1)
-        self.out_shape = tuple(bias.shape[1:])
-        self.register_buffer("bias", bias.reshape(1, -1).clone())
-        self.register_buffer("matrix", matrix.contiguous())
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.addmm(self.bias, x.reshape(1, -1), self.matrix).view(1, *self.out_shape)
-
-
-class PointwiseLayer(nn.Module):
-    """A kernel-1 convolution (a residual's width change) as one product with the channels-by-length
-    input: its dense form would repeat the weight once per position."""
-
-    def __init__(self, layer: ShortConv1d):
-        super().__init__()
-        self.register_buffer("weight", layer.weight.detach()[:, :, 0].clone())  # C_out x C_in
-        self.register_buffer("bias", layer.bias.detach()[:, None].clone())
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.addmm(self.bias, self.weight, x[0]).unsqueeze(0)
-
-
-def for_inference(unet: ConditionalUnet1D, horizon: int, input_dim: int, global_cond_dim: int,
-                  growth: float = 1.4) -> ConditionalUnet1D:
-    """A copy of ``unet`` for batch-1 use at ``horizon``: every convolution whose dense form at its length
-    holds at most ``growth`` times its weights becomes a ``DenseLayer``, kernel-1 ones ``PointwiseLayer``s,
-    the others (kernel 5 at length 4, where the dense form would hold 3.2 times the taps: more than the
-    cache keeps) stay as they are. The same outputs to rounding (``tests/policy``)."""
-    import copy
-
-    fast = copy.deepcopy(unet).eval().requires_grad_(False)
-    layers = (ShortConv1d, Downsample1d, Upsample1d)
-    seen: dict[nn.Module, tuple[int, int]] = {}
-    def note(m, args):  # the input's channels and length (returns None: the call goes on unchanged)
-        seen.setdefault(m, (int(args[0].shape[1]), int(args[0].shape[-1])))
-
-    hooks = [m.register_forward_pre_hook(note) for m in fast.modules() if isinstance(m, layers)]
-    try:
-        with torch.no_grad():
-            fast(torch.zeros(1, horizon, input_dim), 0, torch.zeros(1, global_cond_dim))
-    finally:
-        for h in hooks:
-            h.remove()
-    swap: dict[nn.Module, nn.Module] = {}
-    for m, (c_in, length) in seen.items():
-        if isinstance(m, ShortConv1d) and m.kernel_size[0] == 1:
-            swap[m] = PointwiseLayer(m)
-            continue
-        l_out = length // 2 if isinstance(m, Downsample1d) else 2 * length if isinstance(m, Upsample1d) else length
-        if c_in * length * m.out_channels * l_out <= growth * m.weight.numel():
-            swap[m] = DenseLayer(m, c_in, length)
-    for parent in list(fast.modules()):
-        for name, child in list(parent.named_children()):
-            if child in swap:
-                setattr(parent, name, swap[child])
-    return fast

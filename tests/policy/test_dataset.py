@@ -10,7 +10,8 @@ from plugins.policy.normalizer import PoseNormalizer
 from plugins.policy.net import inference_scheduler
 from plugins.policy.options import SpotOptions
 from plugins.policy.runner import ddim_coefficients
-from plugins.policy.unet1d import ConditionalUnet1D, DenseLayer, Downsample1d, ShortConv1d, Upsample1d, for_inference
+from plugins.policy.inference_form import DenseLayer, for_inference
+from plugins.policy.unet1d import ConditionalUnet1D, Downsample1d, ShortConv1d, Upsample1d
 from registry.artifacts import Demo
 from registry.se3 import make, to_pose7
 from tests.policy.synth import GOAL, make_demos
